@@ -1,0 +1,37 @@
+"""mpsas_jax: a differentiable JAX particle solver for MPS-AS.
+
+MPS-AS (Moving Particle Semi-implicit for All Speeds; Arai & Koshizuka) solves compressible gas
+flow and incompressible free-surface flow with one Lagrangian particle algorithm: an explicit
+prediction, a matrix-free Helmholtz pressure equation solved by CG, and a correction.
+"""
+
+from . import effects as effects
+from . import operators as operators
+from . import plot as plot
+from . import riemann as riemann
+from . import scenes as scenes
+from . import validation as validation
+from .config import Config as Config
+from .kernel import lattice_constants as lattice_constants
+from .kernel import weight as weight
+from .neighbors import Domain as Domain
+from .neighbors import NeighborSearch as NeighborSearch
+from .neighbors import Pairs as Pairs
+from .neighbors import build_pairs as build_pairs
+from .pressure import PressureSystem as PressureSystem
+from .rollout import make_chunk as make_chunk
+from .scenes import Scene as Scene
+from .simulate import CGConvergenceWarning as CGConvergenceWarning
+from .simulate import Frame as Frame
+from .simulate import Result as Result
+from .simulate import SimulationError as SimulationError
+from .simulate import simulate as simulate
+from .state import DUMMY as DUMMY
+from .state import FLUID as FLUID
+from .state import WALL as WALL
+from .state import Params as Params
+from .state import State as State
+from .step import make_step as make_step
+from .step import stable_dt as stable_dt
+
+__version__ = "0.1.0"

@@ -1,0 +1,243 @@
+"""Command line: ``mpsas list`` and ``mpsas run SCENE [--set NAME=VALUE ...] [--t-end T] [--out DIR]``.
+
+``run`` writes ``DIR/final.npz`` (position, velocity, density, pressure, kind),
+``DIR/summary.json`` (scene, params, steps, wall time, errors against the reference where the
+scene has one) and PNG pictures. A bad scene, parameter or option exits with status 2 and a
+one-line message listing the valid names.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+__all__ = ["main"]
+
+
+class UsageError(Exception):
+    pass
+
+
+def _parse_sets(items, scene):
+    from .state import Params
+
+    builder, params = {}, {}
+    opts = set(scene.options)
+    for item in items or []:
+        if "=" not in item:
+            raise UsageError(f"--set expects NAME=VALUE, got {item!r}")
+        name, value = item.split("=", 1)
+        try:
+            val = json.loads(value)
+        except json.JSONDecodeError:
+            val = value
+        if name in Params.names():
+            params[name] = val
+        elif name in opts:
+            builder[name] = val
+        else:
+            raise UsageError(
+                f"unknown parameter {name!r} for scene {scene.name!r}; valid names are "
+                f"{sorted(opts)} (scene options) and {Params.names()} (params)"
+            )
+    return builder, params
+
+
+def _summary(scene, result, out: Path) -> dict:
+    import numpy as np
+
+    from . import validation as val
+
+    st = result.state
+    summary = {
+        "scene": scene.name,
+        "options": scene.options,
+        "effects": scene.config.effect_names,
+        "params": result.params.to_dict(),
+        "t_end": float(st.time),
+        "num_particles": scene.num_particles,
+        "num_fluid": scene.num_fluid,
+        "stats": result.stats,
+    }
+    ref = scene.reference
+    from .riemann import RiemannProblem
+    from .scenes.liquid import DamBreakReference, HydrostaticReference
+
+    if isinstance(ref, RiemannProblem):
+        summary["errors"] = val.shock_tube_errors(st, scene)
+    elif isinstance(ref, DamBreakReference):
+        times = np.array([f.time for f in result.frames])
+        fronts = np.array([val.dam_break_front(f, scene) for f in result.frames])
+        dev = val.front_deviation(times, fronts, ref)
+        summary["errors"] = {
+            "front_deviation": dev["mean_relative_deviation"],
+            "front_signed_deviation": dev["mean_signed_deviation"],
+            "points": dev["points"],
+        }
+        summary["front"] = {"t": times.tolist(), "Z": fronts.tolist()}
+    elif isinstance(ref, HydrostaticReference):
+        pb = val.bottom_pressure(st, scene)
+        # reference at the bottom particles' mean depth (they sit l0/2 above the floor)
+        exact = ref.rho * ref.g * (ref.depth - 0.5 * scene.config.l0)
+        summary["errors"] = {
+            "bottom_pressure": pb,
+            "bottom_pressure_exact": exact,
+            "relative_error": (pb - exact) / exact,
+        }
+    return summary
+
+
+def _pictures(scene, result, out: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from . import plot
+    from . import validation as val
+    from .riemann import RiemannProblem
+    from .scenes.liquid import DamBreakReference
+
+    files = []
+    ref = scene.reference
+    if isinstance(ref, RiemannProblem):
+        fig = plot.profiles(result.state, ref, scene=scene)
+        fig.savefig(out / "profiles.png", dpi=110)
+        files.append("profiles.png")
+    else:
+        frames = result.frames
+        picks = sorted(set(np.linspace(0, len(frames) - 1, min(4, len(frames))).astype(int)))
+        fig, axes = plt.subplots(1, len(picks), figsize=(4.2 * len(picks), 3.6), squeeze=False)
+        vmax = max(float(np.max(frames[k].pressure)) for k in picks) or 1.0
+        for ax, k in zip(axes[0], picks):
+            plot.scatter(frames[k], "pressure", scene=scene, ax=ax, vmin=0, vmax=vmax)
+        fig.tight_layout()
+        fig.savefig(out / "snapshots.png", dpi=100)
+        files.append("snapshots.png")
+        if isinstance(ref, DamBreakReference):
+            times = [f.time for f in frames]
+            fronts = [val.dam_break_front(f, scene) for f in frames]
+            fig = plot.front_plot(times, fronts, ref)
+            fig.savefig(out / "front.png", dpi=110)
+            files.append("front.png")
+    plt.close("all")
+    return files
+
+
+def _run(args) -> int:
+    import numpy as np
+
+    from . import scenes
+    from .simulate import simulate
+
+    if args.scene not in scenes.available():
+        raise UsageError(f"unknown scene {args.scene!r}; valid scenes are {scenes.available()}")
+    if not args.float32:
+        import jax
+
+        jax.config.update("jax_enable_x64", True)
+    scene = scenes.get(args.scene)
+    builder, pvals = _parse_sets(args.set, scene)
+    try:
+        if builder:
+            scene = scenes.get(args.scene, **{**_builder_defaults(scene), **builder})
+        if pvals:
+            scene = scene.replace(params=scene.params.replace(**pvals))
+    except (TypeError, ValueError) as e:
+        raise UsageError(str(e)) from e
+    t_end = scene.t_end if args.t_end is None else args.t_end
+    if not t_end > 0:
+        raise UsageError(f"--t-end must be > 0, got {t_end}")
+    out = Path(args.out or f"mpsas_out/{scene.name}")
+    out.mkdir(parents=True, exist_ok=True)
+    save_every = t_end / max(args.frames, 1)
+    print(
+        f"mpsas: {scene.name}, {scene.num_particles} particles ({scene.num_fluid} fluid), "
+        f"t_end = {t_end:g}, effects: {', '.join(scene.config.effect_names)}",
+        flush=True,
+    )
+    result = simulate(scene, t_end, save_every=save_every, progress=None)
+    st = result.state
+    np.savez(
+        out / "final.npz",
+        position=np.asarray(st.position),
+        velocity=np.asarray(st.velocity),
+        density=np.asarray(st.density),
+        pressure=np.asarray(st.pressure),
+        kind=np.asarray(st.kind),
+    )
+    summary = _summary(scene, result, out)
+    summary["pictures"] = _pictures(scene, result, out)
+    if args.format == "vtu":
+        from .io import write_vtu_series
+
+        summary["vtu"] = str(write_vtu_series(result.frames, out / "vtu", scene=scene))
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    s = result.stats
+    print(
+        f"mpsas: {s['steps']} steps in {s['wall_time_s']:.1f} s (+{s['compile_time_s']:.1f} s "
+        f"compile), worst CG residual {s['cg_residual_max']:.1e}; wrote {out}/",
+        flush=True,
+    )
+    if "errors" in summary:
+        errs = {k: v for k, v in summary["errors"].items() if isinstance(v, float)}
+        print("mpsas: " + ", ".join(f"{k} = {v:.4g}" for k, v in errs.items()), flush=True)
+    return 0
+
+
+def _builder_defaults(scene):
+    return dict(scene.options)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="mpsas", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="cmd")
+    sub.add_parser("list", help="list the scenes")
+    run = sub.add_parser("run", help="run a scene")
+    run.add_argument("scene")
+    run.add_argument(
+        "--set",
+        action="append",
+        metavar="NAME=VALUE",
+        help="a scene option or a parameter (repeatable)",
+    )
+    run.add_argument("--t-end", type=float, default=None)
+    run.add_argument("--out", default=None, help="output folder (default mpsas_out/SCENE)")
+    run.add_argument("--frames", type=int, default=40, help="frames to record")
+    run.add_argument(
+        "--format",
+        choices=["npz", "vtu"],
+        default="npz",
+        help="also write ParaView .vtu/.pvd frames with 'vtu'",
+    )
+    run.add_argument("--float32", action="store_true", help="run in float32 (default float64)")
+    args = parser.parse_args(argv)
+    try:
+        if args.cmd == "list":
+            from . import scenes
+
+            for name in scenes.available():
+                doc = (scenes.get.__globals__["_BUILDERS"][name].__doc__ or "").splitlines()[0]
+                print(f"{name:12s} {doc}")
+            return 0
+        if args.cmd == "run":
+            return _run(args)
+        parser.print_help()
+        return 2
+    except UsageError as e:
+        print(f"mpsas: error: {e}", file=sys.stderr)
+        return 2
+    except Exception as e:  # a run that failed: say why in one line, exit 1
+        from .simulate import SimulationError
+
+        if isinstance(e, SimulationError):
+            print(f"mpsas: simulation failed: {e}", file=sys.stderr)
+            return 1
+        raise
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,129 @@
+"""Static, hashable configuration: it picks code paths and sizes, never carries traced values.
+
+Changing any field of :class:`Config` recompiles the step. Physical values that a user may
+differentiate or ``vmap`` over belong in :class:`mpsas_jax.state.Params` instead.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from .kernel import lattice_constants
+
+__all__ = ["Config"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    """Numerical configuration of a scene.
+
+    Attributes:
+      dim: spatial dimension (2 or 3).
+      l0: initial particle spacing.
+      effects: the physics terms the step is composed of (see :mod:`mpsas_jax.effects`);
+        exactly one material (``IdealGas`` or ``Liquid``).
+      re_density: kernel radius for number density and gradient, in units of ``l0``.
+      re_laplacian: kernel radius for the Laplacian (viscosity, pressure equation), in ``l0``.
+      cfl: Courant number: ``dt <= cfl * l0 / max(|u| + c_explicit)``.
+      dt_max: upper bound on the step (scene units); ``dt`` a fixed step if ``fixed_dt``.
+      fixed_dt: use ``dt_max`` for every step (the last one is shortened to hit ``t_end``).
+      viscous_number: ``dt <= viscous_number * l0^2 / nu`` when viscosity is on.
+      cg_tol: relative residual at which CG stops (None: 1e-8 in float64, 1e-5 in float32).
+      cg_maxiter: CG iteration cap; a solve that ends above ``cg_check * cg_tol`` is reported.
+      cg_check: factor on ``cg_tol`` above which a solve counts as not converged.
+      skin: Verlet skin of the neighbour list, in ``l0``.
+      capacity_multiplier: spare neighbour-buffer capacity at allocation.
+      chunk_steps: steps per compiled chunk between host checks (overflow, NaN, progress).
+    """
+
+    dim: int
+    l0: float
+    effects: tuple = ()
+    re_density: float = 2.1
+    re_laplacian: float = 3.1
+    cfl: float = 0.2
+    dt_max: float = 1e-3
+    fixed_dt: bool = False
+    viscous_number: float = 0.1
+    cg_tol: float | None = None
+    cg_maxiter: int = 2000
+    cg_check: float = 10.0
+    skin: float = 0.3
+    capacity_multiplier: float = 1.3
+    chunk_steps: int = 50
+
+    def __post_init__(self):
+        if self.dim not in (2, 3):
+            raise ValueError(f"Config.dim must be 2 or 3, got {self.dim}")
+        if self.cg_tol is not None and not self.cg_tol > 0:
+            raise ValueError(f"Config.cg_tol must be > 0 or None, got {self.cg_tol!r}")
+        for name in ("l0", "re_density", "re_laplacian", "cfl", "dt_max"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and v > 0):
+                raise ValueError(f"Config.{name} must be a number > 0, got {v!r}")
+        if self.skin < 0:
+            raise ValueError(f"Config.skin must be >= 0, got {self.skin}")
+        if int(self.cg_maxiter) < 1 or int(self.chunk_steps) < 1:
+            raise ValueError("Config.cg_maxiter and Config.chunk_steps must be >= 1")
+        from .effects import Effect, Material
+
+        for e in self.effects:
+            if not isinstance(e, Effect):
+                raise ValueError(
+                    f"Config.effects must hold Effect objects (e.g. mpsas_jax.effects.Gravity()),"
+                    f" got {e!r}"
+                )
+        materials = [e for e in self.effects if isinstance(e, Material)]
+        if len(materials) != 1:
+            raise ValueError(
+                "Config.effects must contain exactly one material (mpsas_jax.effects.IdealGas()"
+                f" or mpsas_jax.effects.Liquid()), got {len(materials)}: {materials}"
+            )
+        names = [type(e).__name__ for e in self.effects]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"Config.effects lists {dup} more than once")
+
+    def tolerance(self, dtype) -> float:
+        """CG relative tolerance for a run in ``dtype``."""
+        import numpy as np
+
+        if self.cg_tol is not None:
+            return float(self.cg_tol)
+        return 1e-8 if np.dtype(dtype).itemsize >= 8 else 1e-5
+
+    def replace(self, **changes) -> Config:
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def material(self):
+        from .effects import Material
+
+        return next(e for e in self.effects if isinstance(e, Material))
+
+    def has(self, effect_type) -> bool:
+        return any(isinstance(e, effect_type) for e in self.effects)
+
+    def get(self, effect_type):
+        return next((e for e in self.effects if isinstance(e, effect_type)), None)
+
+    # Lattice constants (host floats; they depend only on static fields).
+    @property
+    def n0(self) -> float:
+        return lattice_constants(self.dim, self.re_density)[0]
+
+    @property
+    def n0_laplacian(self) -> float:
+        return lattice_constants(self.dim, self.re_laplacian)[0]
+
+    @property
+    def lam(self) -> float:
+        return lattice_constants(self.dim, self.re_laplacian)[1] * self.l0**2
+
+    @property
+    def cutoff(self) -> float:
+        return max(self.re_density, self.re_laplacian) * self.l0
+
+    @property
+    def effect_names(self) -> list[str]:
+        return [type(e).__name__ for e in self.effects]

@@ -1,0 +1,55 @@
+"""The MPS weight function and the lattice constants ``n0`` and ``lambda``.
+
+Koshizuka & Oka (1996), Nucl. Sci. Eng. 123, 421-434:
+
+    w(r) = re / r - 1   for 0 < r < re,   0 otherwise.
+
+``n0 = sum_j w(|r_j|)`` and ``lambda = sum_j |r_j|^2 w(|r_j|) / sum_j w(|r_j|)`` are measured once
+on a perfect square (2D) or cubic (3D) lattice of spacing ``l0`` around a particle at the origin.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = ["weight", "lattice_constants"]
+
+
+def weight(r2, re):
+    """MPS weight ``w = re/r - 1`` from the squared distance ``r2``; 0 for ``r >= re`` or ``r = 0``.
+
+    Args:
+      r2: squared distances, any shape.
+      re: kernel radius (same length unit as ``sqrt(r2)``).
+
+    The division is guarded with a double ``where`` so that the value *and* its derivative stay
+    finite at ``r -> 0`` (padding entries and coincident particles).
+    """
+    inside = (r2 > 0) & (r2 < re * re)
+    safe_r2 = jnp.where(inside, r2, 1.0)
+    return jnp.where(inside, re / jnp.sqrt(safe_r2) - 1.0, 0.0)
+
+
+@functools.lru_cache(maxsize=64)
+def lattice_constants(dim: int, re_over_l0: float) -> tuple[float, float, int]:
+    """``(n0, lambda/l0^2, neighbour count)`` on a perfect lattice of unit spacing.
+
+    Example (``../shared/METHOD.md``, table 1): ``lattice_constants(2, 2.1)`` is
+    ``(6.5397, 1.3884, 12)`` to four decimals.
+    """
+    if dim not in (1, 2, 3):
+        raise ValueError(f"dim must be 1, 2 or 3, got {dim}")
+    if not re_over_l0 > 0:
+        raise ValueError(f"kernel radius re/l0 must be > 0, got {re_over_l0}")
+    m = int(np.ceil(re_over_l0)) + 1
+    axes = [np.arange(-m, m + 1, dtype=np.float64)] * dim
+    pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, dim)
+    r = np.sqrt((pts**2).sum(-1))
+    sel = (r > 0) & (r < re_over_l0)
+    w = re_over_l0 / r[sel] - 1.0
+    n0 = float(w.sum())
+    lam = float((r[sel] ** 2 * w).sum() / w.sum())
+    return n0, lam, int(sel.sum())

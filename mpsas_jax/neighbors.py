@@ -1,0 +1,164 @@
+"""Neighbour search (jax-md cell lists) and the per-step pair table.
+
+The pattern follows jax-md's ``partition.neighbor_list``: :meth:`NeighborSearch.allocate` runs on
+the host, outside ``jit`` (it sizes the buffer); :meth:`NeighborSearch.update` is pure and runs
+inside the rollout. An update whose buffer is too small sets an overflow bit in the list's error
+code; the host driver checks it after each chunk, reallocates with more capacity and redoes the
+chunk, so no result is ever computed from an overflowed list.
+
+Gradients never flow through the list: it holds integer indices only, and positions used to
+*build* it pass through ``lax.stop_gradient``. The pair geometry (:class:`Pairs`) is recomputed
+from the differentiable positions.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax_md import partition
+
+__all__ = ["Domain", "NeighborSearch", "Pairs", "build_pairs"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Domain:
+    """Axis-aligned box ``[0, box)`` with per-axis periodicity (static, hashable).
+
+    Positions must lie inside the box (jax-md's cell list assumes it; jax-md issues 168 and 322),
+    so scenes shift their walls and dummies to positive coordinates.
+    """
+
+    box: tuple[float, ...]
+    periodic: tuple[bool, ...]
+
+    def __post_init__(self):
+        if len(self.box) != len(self.periodic):
+            raise ValueError(
+                f"Domain.box has {len(self.box)} entries but periodic has {len(self.periodic)}"
+            )
+        if any(not (b > 0) for b in self.box):
+            raise ValueError(f"Domain.box entries must be > 0, got {self.box}")
+
+    @property
+    def dim(self) -> int:
+        return len(self.box)
+
+    def displacement(self, ra, rb, **unused_kwargs):
+        """``ra - rb`` with the minimum-image convention on the periodic axes."""
+        dr = ra - rb
+        box = jnp.asarray(self.box, dr.dtype)
+        per = jnp.asarray(self.periodic)
+        wrapped = dr - box * jnp.round(dr / box)
+        return jnp.where(per, wrapped, dr)
+
+    def wrap(self, x):
+        """Map positions back into the box along periodic axes."""
+        box = jnp.asarray(self.box, x.dtype)
+        per = jnp.asarray(self.periodic)
+        return jnp.where(per, jnp.mod(x, box), x)
+
+
+@dataclasses.dataclass(frozen=True)
+class NeighborSearch:
+    """A jax-md Dense neighbour list with cutoff ``cutoff`` and Verlet skin ``skin``.
+
+    The list is rebuilt inside :meth:`update` only when some particle moved more than
+    ``skin / 2`` since the last build (jax-md's ``dr_threshold``).
+    """
+
+    domain: Domain
+    cutoff: float
+    skin: float
+    capacity_multiplier: float = 1.25
+
+    def _fn(self):
+        return _neighbor_fn(self.domain, self.cutoff, self.skin, self.capacity_multiplier)
+
+    def allocate(self, position, extra_capacity: int = 0):
+        """Build a new list on the host (not jittable): sizes the buffer from ``position``."""
+        pos = jnp.asarray(jax.lax.stop_gradient(position))
+        if pos.ndim != 2 or pos.shape[1] != self.domain.dim:
+            raise ValueError(
+                f"positions must have shape (N, {self.domain.dim}), got {tuple(pos.shape)}"
+            )
+        nbrs = self._fn().allocate(pos, extra_capacity=int(extra_capacity))
+        # jax-md builds a new (but identical) cell-list closure at every allocation; it is a
+        # static field, so a fresh object would change the pytree and force a recompilation of
+        # an otherwise identical program. Reuse the first one built for this search.
+        if nbrs.cell_list_fn is not None:
+            key = (self, nbrs.cell_size)
+            cached = _CELL_FN_CACHE.setdefault(key, nbrs.cell_list_fn)
+            nbrs = dataclasses.replace(nbrs, cell_list_fn=cached)
+        return nbrs
+
+    def update(self, position, nbrs):
+        """Update inside ``jit``; check ``overflowed(nbrs)`` on the host afterwards."""
+        return self._fn().update(jax.lax.stop_gradient(position), nbrs)
+
+    @staticmethod
+    def overflowed(nbrs) -> Any:
+        return nbrs.did_buffer_overflow
+
+    @staticmethod
+    def capacity(nbrs) -> int:
+        return int(nbrs.idx.shape[-1])
+
+
+_FN_CACHE: dict = {}
+_CELL_FN_CACHE: dict = {}
+
+
+def _neighbor_fn(domain, cutoff, skin, capacity_multiplier):
+    key = (domain, cutoff, skin, capacity_multiplier)
+    fn = _FN_CACHE.get(key)
+    if fn is None:
+        box = np.asarray(domain.box, dtype=np.float64)
+        # jax-md silently falls back to an O(N^2) all-pairs search when the box is thinner than
+        # three cells in some dimension (jax-md issue 195); that is correct, only slower.
+        fn = partition.neighbor_list(
+            domain.displacement,
+            box,
+            r_cutoff=cutoff + skin,
+            dr_threshold=skin,
+            capacity_multiplier=capacity_multiplier,
+            format=partition.NeighborListFormat.Dense,
+        )
+        _FN_CACHE[key] = fn
+    return fn
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Pairs:
+    """Geometry of every listed pair ``(i, j)``, ``N`` rows of ``K`` neighbour slots.
+
+    Attributes:
+      j: ``(N, K)`` neighbour index (padding slots point at particle 0 and have ``valid=False``).
+      rij: ``(N, K, d)`` vector ``x_j - x_i`` (minimum image on periodic axes).
+      r2: ``(N, K)`` squared distance (0 on padding slots).
+      valid: ``(N, K)`` bool, a real neighbour.
+    """
+
+    j: Any
+    rij: Any
+    r2: Any
+    valid: Any
+
+    def gather(self, field):
+        """``field[j]`` for every slot: ``(N, K, ...)``."""
+        return field[self.j]
+
+
+def build_pairs(position, idx, domain: Domain) -> Pairs:
+    """Pair table from positions ``(N, d)`` and a jax-md Dense ``idx`` ``(N, K)`` (padding = N)."""
+    n = position.shape[0]
+    valid = idx < n
+    j = jnp.where(valid, idx, 0)
+    rij = domain.displacement(position[j], position[:, None, :])
+    rij = jnp.where(valid[..., None], rij, 0.0)
+    r2 = jnp.sum(rij * rij, axis=-1)
+    return Pairs(j=j, rij=rij, r2=r2, valid=valid)

@@ -1,0 +1,91 @@
+"""The pure rollout: a fixed number of steps in one ``lax.scan`` (jit/vmap/grad-safe).
+
+Following JAX-CFD's ``funcutils.repeated``: a chunk is ``lax.scan`` over the step, with the
+neighbour list updated inside (never allocated). The chunk carries an overflow bit and an
+escape bit (a fluid particle left the box on a closed axis) for the host to check afterwards;
+the host driver (:mod:`mpsas_jax.simulate`) redoes the chunk after reallocating.
+
+Each step takes ``dt = min(stable_dt, t_end - t)``; once ``t`` reaches ``t_end`` the remaining
+steps of the chunk leave the state unchanged, so a run ends exactly at ``t_end``. Each step is
+wrapped in ``jax.checkpoint`` so that reverse-mode memory grows with the number of steps only by
+the carried state, not by every intermediate of every step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from .config import Config
+from .neighbors import Domain, NeighborSearch
+from .state import FLUID, Params, State
+from .step import StepInfo, make_step, stable_dt
+
+__all__ = ["ChunkOut", "make_chunk", "neighbor_search"]
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class ChunkOut:
+    """Host-checked flags and per-step diagnostics of one chunk."""
+
+    overflow: Any  # () bool: the neighbour buffer overflowed during the chunk
+    escaped: Any  # () bool: a fluid particle left the box on a non-periodic axis
+    info: StepInfo  # per-step (steps,) arrays
+
+
+def neighbor_search(config: Config, domain: Domain) -> NeighborSearch:
+    return NeighborSearch(
+        domain=domain,
+        cutoff=config.cutoff,
+        skin=config.skin * config.l0,
+        capacity_multiplier=config.capacity_multiplier,
+    )
+
+
+def make_chunk(config: Config, domain: Domain, steps: int):
+    """``chunk(state, nbrs, params, t_end) -> (state, nbrs, ChunkOut)``, pure and jittable."""
+    step = make_step(config, domain)
+    search = neighbor_search(config, domain)
+    box = jnp.asarray(domain.box)
+    closed = ~jnp.asarray(domain.periodic)
+
+    def chunk(state: State, nbrs, params: Params, t_end):
+        dtype = state.position.dtype
+        t_end = jnp.asarray(t_end, dtype)
+        eps = 8 * jnp.finfo(dtype).eps * jnp.maximum(jnp.abs(t_end), 1.0)
+
+        def one(carry, _):
+            state, nbrs, overflow, escaped = carry
+            remaining = t_end - state.time
+            dt = stable_dt(config, state, params)
+            # within rounding of t_end: no step, the clock snaps to t_end (a dt of a few ulps
+            # would make the compressibility term 1/dt^2 overflow)
+            running = remaining > eps
+            last = remaining <= dt * (1 + 1e-6) + eps
+            dt = jnp.where(last, remaining, dt)
+            dt = jnp.where(running, dt, jnp.asarray(config.dt_max, dtype))
+            nbrs = search.update(state.position, nbrs)
+            overflow = overflow | (nbrs.did_buffer_overflow != 0)
+            new, info = step(state, nbrs.idx, params, dt)
+            new = new.replace(time=jnp.where(last, t_end, new.time))
+            state = jax.tree_util.tree_map(lambda a, b: jnp.where(running, a, b), new, state)
+            state = state.replace(time=jnp.where(running, state.time, t_end))
+            out_x = (state.position < 0) | (state.position >= box)
+            escaped = escaped | jnp.any((state.kind == FLUID)[:, None] & out_x & closed)
+            info = StepInfo(
+                dt=jnp.where(running, info.dt, 0.0),
+                cg_residual=jnp.where(running, info.cg_residual, 0.0),
+            )
+            return (state, nbrs, overflow, escaped), info
+
+        carry = (state, nbrs, jnp.asarray(False), jnp.asarray(False))
+        (state, nbrs, overflow, escaped), info = jax.lax.scan(
+            jax.checkpoint(one), carry, None, length=steps
+        )
+        return state, nbrs, ChunkOut(overflow=overflow, escaped=escaped, info=info)
+
+    return chunk

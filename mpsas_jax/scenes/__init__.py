@@ -1,0 +1,25 @@
+"""Ready-made scenes. ``available()`` lists their names; ``get(name, **kwargs)`` builds one."""
+
+from __future__ import annotations
+
+from .base import Scene as Scene
+from .base import make_state as make_state
+from .gas import shock_tube as shock_tube
+from .liquid import DamBreakReference as DamBreakReference
+from .liquid import HydrostaticReference as HydrostaticReference
+from .liquid import dam_break as dam_break
+from .liquid import hydrostatic as hydrostatic
+
+_BUILDERS = {"shock_tube": shock_tube, "dam_break": dam_break, "hydrostatic": hydrostatic}
+
+
+def available() -> list[str]:
+    """Names of the built-in scenes."""
+    return sorted(_BUILDERS)
+
+
+def get(name: str, **kwargs) -> Scene:
+    """Build scene ``name`` with builder keyword arguments ``kwargs``."""
+    if name not in _BUILDERS:
+        raise ValueError(f"unknown scene {name!r}; valid scenes are {available()}")
+    return _BUILDERS[name](**kwargs)

@@ -1,0 +1,110 @@
+"""The :class:`Scene`: initial particles, static config, default params and reference data."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from ..config import Config
+from ..neighbors import Domain
+from ..state import DUMMY, FLUID, WALL, Params, State
+
+__all__ = ["Scene", "make_state", "tank_walls"]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Scene:
+    """A ready-to-run problem.
+
+    Attributes:
+      name: scene name (as listed by :func:`mpsas_jax.scenes.available`).
+      config: static :class:`~mpsas_jax.config.Config` (effects, radii, tolerances).
+      domain: the box and its periodic axes.
+      params: default traced :class:`~mpsas_jax.state.Params`.
+      state: initial :class:`~mpsas_jax.state.State`.
+      t_end: conventional end time (used when ``simulate`` is given none, and by the CLI).
+      reference: scene-specific reference data (a ``RiemannProblem``, a dam-break or
+        hydrostatic description) used by validation, plots and ``summary.json``.
+      origin: ``(d,)`` position of the scene's physical origin inside the box (the box is
+        shifted so that every particle has positive coordinates).
+      options: the builder's arguments, for records.
+    """
+
+    name: str
+    config: Config
+    domain: Domain
+    params: Params
+    state: State
+    t_end: float
+    reference: Any = None
+    origin: tuple = ()
+    options: dict = dataclasses.field(default_factory=dict)
+
+    def replace(self, **changes) -> Scene:
+        """A copy with fields replaced; names of ``Params`` fields update ``params`` instead."""
+        fields = {f.name for f in dataclasses.fields(self)}
+        pnames = set(Params.names())
+        pchanges = {k: changes.pop(k) for k in list(changes) if k in pnames and k not in fields}
+        unknown = set(changes) - fields
+        if unknown:
+            raise ValueError(
+                f"unknown Scene field(s) {sorted(unknown)}; valid names are {sorted(fields)} "
+                f"and the parameter names {Params.names()}"
+            )
+        new = dataclasses.replace(self, **changes)
+        if pchanges:
+            new = dataclasses.replace(new, params=new.params.replace(**pchanges))
+        return new
+
+    @property
+    def num_particles(self) -> int:
+        return int(self.state.position.shape[0])
+
+    @property
+    def num_fluid(self) -> int:
+        return int(np.sum(np.asarray(self.state.kind) == FLUID))
+
+    def physical_position(self, position):
+        """Positions in the scene's own coordinates (undo the shift into the box)."""
+        return np.asarray(position) - np.asarray(self.origin)
+
+
+def make_state(position, velocity, density, pressure, energy, mass, kind) -> State:
+    """Assemble a host ``State`` of float64 NumPy arrays (``simulate`` casts it to the run's
+    dtype, so a scene is built once and runs in float32 or float64)."""
+    f = np.float64
+    return State(
+        position=np.asarray(position, f),
+        velocity=np.asarray(velocity, f),
+        density=np.asarray(density, f),
+        pressure=np.asarray(pressure, f),
+        energy=np.asarray(energy, f),
+        mass=np.asarray(mass, f),
+        kind=np.asarray(kind, np.int32),
+        time=np.asarray(0.0, f),
+    )
+
+
+def tank_walls(width: float, height: float, l0: float, wall_layers: int, dummy_layers: int):
+    """Lattice points of an open-top 2D tank ``[0, width] x [0, height]`` with its walls.
+
+    Returns ``(points (M, 2), kind (M,))``: ``wall_layers`` layers of ``WALL`` particles next to
+    the fluid, then ``dummy_layers`` of ``DUMMY`` outside them, on the left, right and bottom.
+    The first wall layer sits ``l0/2`` outside the wall line, continuing the fluid lattice.
+    """
+    layers = wall_layers + dummy_layers
+    nx = int(round(width / l0))
+    ny = int(round(height / l0))
+    i = np.arange(-layers, nx + layers)
+    j = np.arange(-layers, ny)
+    ii, jj = np.meshgrid(i, j, indexing="ij")
+    ii, jj = ii.ravel(), jj.ravel()
+    depth_x = np.maximum(-ii, ii - (nx - 1))  # layers outside the side walls (<= 0 inside)
+    depth_y = -jj  # layers below the bottom (<= 0 inside)
+    depth = np.maximum(depth_x, depth_y)
+    keep = depth > 0
+    pts = np.stack([(ii[keep] + 0.5) * l0, (jj[keep] + 0.5) * l0], -1)
+    kind = np.where(depth[keep] <= wall_layers, WALL, DUMMY).astype(np.int32)
+    return pts, kind

@@ -1,0 +1,111 @@
+"""Shock tubes: a 2D strip of ideal gas, periodic across, closed at both ends."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import effects as fx
+from ..config import Config
+from ..neighbors import Domain
+from ..riemann import RiemannProblem
+from ..state import FLUID, WALL, Params
+from .base import Scene, make_state
+
+__all__ = ["shock_tube"]
+
+
+def shock_tube(
+    left=(1.0, 0.0, 1.0),
+    right=(0.125, 0.0, 0.1),
+    gamma: float = 1.4,
+    x0: float = 0.5,
+    x_range=(0.0, 1.0),
+    resolution: int = 200,
+    rows: int = 12,
+    wall_layers: int = 4,
+    t_end: float | None = None,
+    heat_conduction: bool = False,
+    name: str = "shock_tube",
+) -> Scene:
+    """A Riemann problem as a 2D particle strip (defaults: Sod 1978).
+
+    Particles sit on a square lattice of spacing ``l0 = (x_max - x_min)/resolution`` with equal
+    spacing on both sides and per-particle mass ``m = rho l0^2`` (METHOD.md section 4, option i);
+    the density is mass-weighted. The strip is ``rows`` particles high and periodic across. Each
+    end is closed by ``wall_layers`` layers of fixed gas particles holding the initial state.
+
+    Args:
+      left, right: ``(rho, u, p)`` either side of the diaphragm.
+      gamma: ratio of specific heats (> 1).
+      x0: diaphragm position, inside ``x_range``.
+      x_range: ``(x_min, x_max)`` of the tube.
+      resolution: particles along the tube (> 0).
+      rows: particles across the strip (>= 11 keeps jax-md's cell list; fewer is exact but
+        falls back to an O(N^2) neighbour search).
+      t_end: end time (default 0.2, the Sod convention).
+      heat_conduction: add the ``HeatConduction`` effect.
+    """
+    prob = RiemannProblem(
+        left=tuple(left),
+        right=tuple(right),
+        gamma=float(gamma),
+        x0=float(x0),
+        x_range=tuple(x_range),
+        t_end=float(0.2 if t_end is None else t_end),
+        name=name,
+    )
+    if not (isinstance(resolution, (int, np.integer)) and resolution > 0):
+        raise ValueError(f"resolution must be an integer > 0, got {resolution!r}")
+    if not (isinstance(rows, (int, np.integer)) and rows >= 1):
+        raise ValueError(f"rows must be an integer >= 1, got {rows!r}")
+    if prob.t_end <= 0:
+        raise ValueError(f"t_end must be > 0, got {prob.t_end}")
+    x_min, x_max = prob.x_range
+    l0 = (x_max - x_min) / resolution
+    n_tot = resolution + 2 * wall_layers
+    i = np.arange(n_tot) - wall_layers
+    xs = x_min + (i + 0.5) * l0
+    ys = (np.arange(rows) + 0.5) * l0
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    pos = np.stack([X.ravel(), Y.ravel()], -1)
+    ii = np.repeat(i, rows)
+    on_left = pos[:, 0] < prob.x0
+    rho = np.where(on_left, prob.left[0], prob.right[0])
+    u = np.where(on_left, prob.left[1], prob.right[1])
+    p = np.where(on_left, prob.left[2], prob.right[2])
+    kind = np.where((ii < 0) | (ii >= resolution), WALL, FLUID).astype(np.int32)
+    vel = np.stack([np.where(kind == FLUID, u, 0.0), np.zeros_like(u)], -1)
+    energy = p / ((gamma - 1) * rho)
+    mass = rho * l0**2
+
+    margin = 2.0 * l0
+    origin = (margin - (x_min - wall_layers * l0), 0.0)
+    pos = pos + np.asarray(origin)
+    box = ((x_max - x_min) + 2 * wall_layers * l0 + 2 * margin, rows * l0)
+    domain = Domain(box=box, periodic=(False, True))
+
+    effects = [fx.IdealGas(), fx.ArtificialViscosity(), fx.Walls()]
+    if heat_conduction:
+        effects.append(fx.HeatConduction())
+    config = Config(dim=2, l0=l0, effects=tuple(effects), cfl=0.25, dt_max=1.0)
+    params = Params(gravity=(0.0, 0.0), gamma=float(gamma)).astype(np.float64)
+    state = make_state(pos, vel, rho, p, energy, mass, kind)
+    return Scene(
+        name="shock_tube",
+        config=config,
+        domain=domain,
+        params=params,
+        state=state,
+        t_end=prob.t_end,
+        reference=prob,
+        origin=origin,
+        options=dict(
+            left=list(map(float, left)),
+            right=list(map(float, right)),
+            gamma=float(gamma),
+            x0=float(x0),
+            x_range=list(map(float, x_range)),
+            resolution=int(resolution),
+            rows=int(rows),
+        ),
+    )

@@ -1,0 +1,307 @@
+"""The host driver: chunks of the pure rollout with checks between them.
+
+``simulate`` runs :func:`mpsas_jax.rollout.make_chunk` chunk by chunk. After each chunk the host
+
+* checks the neighbour-list overflow bit; on overflow it reallocates with more capacity and
+  redoes the chunk from its start state (so no result is computed from an overflowed list);
+* checks for NaN/inf and for fluid particles that left the box, and raises
+  :class:`SimulationError` naming the step, time, quantity and particle;
+* checks the CG residuals against ``Config.cg_check * Config.cg_tol`` and raises or warns
+  (``on_cg_failure``);
+* records frames and updates the progress bar.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time as _time
+import warnings
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .rollout import make_chunk, neighbor_search
+from .state import FLUID, Params, State
+
+__all__ = ["simulate", "Result", "Frame", "SimulationError", "CGConvergenceWarning"]
+
+
+class SimulationError(RuntimeError):
+    """A run produced an invalid state (NaN, escaped particle, unconverged solve).
+
+    Attributes:
+      last_good_state: the state at the end of the last chunk that passed every check.
+    """
+
+    def __init__(self, message, last_good_state=None):
+        super().__init__(message)
+        self.last_good_state = last_good_state
+
+
+class CGConvergenceWarning(RuntimeWarning):
+    """A pressure solve ended above the configured residual (``on_cg_failure='warn'``)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Frame:
+    """A snapshot (NumPy arrays) taken at a chunk boundary."""
+
+    time: float
+    position: np.ndarray
+    velocity: np.ndarray
+    density: np.ndarray
+    pressure: np.ndarray
+    kind: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class Result:
+    """Outcome of :func:`simulate`.
+
+    Attributes:
+      state: final :class:`~mpsas_jax.state.State`.
+      stats: ``steps``, ``chunks``, ``reallocations``, ``neighbor_capacity``, ``cg_residual_max``,
+        ``dt_min``, ``dt_max``, ``compile_time_s``, ``wall_time_s`` (run time without compile),
+        ``particle_steps_per_s``.
+      frames: snapshots recorded every ``save_every`` of simulated time (plus the first and last).
+      scene: the scene that was run; params: the params used.
+    """
+
+    state: State
+    stats: dict
+    frames: list
+    scene: Any
+    params: Params
+
+
+_CHUNKS: dict = {}
+
+
+def _signature(args):
+    leaves, tree = jax.tree_util.tree_flatten(args)
+    return tree, tuple((jnp.shape(x), jnp.result_type(x)) for x in leaves)
+
+
+def compiled_chunk(config, domain, steps, args):
+    """Ahead-of-time compiled chunk for these argument shapes; ``(fn, compile_seconds)``.
+
+    Compiled programs are cached per (config, domain, chunk length, argument shapes), so a
+    second run of a scene of the same shape compiles nothing.
+    """
+    key = (config, domain, steps, _signature(args))
+    fn = _CHUNKS.get(key)
+    if fn is not None:
+        return fn, 0.0
+    tc = _time.perf_counter()
+    fn = jax.jit(make_chunk(config, domain, steps)).lower(*args).compile()
+    _CHUNKS[key] = fn
+    return fn, _time.perf_counter() - tc
+
+
+def _frame(state: State) -> Frame:
+    return Frame(
+        time=float(state.time),
+        position=np.asarray(state.position),
+        velocity=np.asarray(state.velocity),
+        density=np.asarray(state.density),
+        pressure=np.asarray(state.pressure),
+        kind=np.asarray(state.kind),
+    )
+
+
+def _default_dtype():
+    return jnp.zeros(()).dtype  # float64 when jax_enable_x64 is on, else float32
+
+
+def check_params(params, scene) -> Params:
+    """Validate the structure of a user-given params pytree."""
+    if not isinstance(params, Params):
+        raise ValueError(
+            f"params must be a mpsas_jax.Params (e.g. scene.params.replace(av_alpha=0.5)), "
+            f"got {type(params).__name__}"
+        )
+    d = scene.config.dim
+    for f in dataclasses.fields(params):
+        v = getattr(params, f.name)
+        if isinstance(v, jax.core.Tracer):
+            shape = v.shape
+        else:
+            try:
+                arr = np.asarray(v, dtype=np.float64)
+            except (TypeError, ValueError) as e:
+                raise ValueError(
+                    f"params.{f.name} must be a float (or a ({d},) vector for gravity), got {v!r}"
+                ) from e
+            shape = arr.shape
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"params.{f.name} must be finite, got {v!r}")
+        want = (d,) if f.name == "gravity" else ()
+        if shape != want:
+            raise ValueError(f"params.{f.name} must have shape {want}, got {shape}")
+    return params
+
+
+def _first_bad(state: State):
+    """(quantity, particle) of the first non-finite value, or None."""
+    for name in ("position", "velocity", "density", "pressure", "energy"):
+        arr = np.asarray(getattr(state, name))
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            idx = int(np.argwhere(bad)[0][0])
+            return name, idx
+    return None
+
+
+def simulate(
+    scene,
+    t_end: float | None = None,
+    *,
+    params: Params | None = None,
+    dtype=None,
+    chunk_steps: int | None = None,
+    save_every: float | None = None,
+    progress: bool | None = None,
+    on_cg_failure: str = "raise",
+    max_steps: int = 10_000_000,
+) -> Result:
+    """Run ``scene`` to ``t_end`` and return a :class:`Result`.
+
+    Args:
+      scene: a :class:`~mpsas_jax.scenes.Scene`.
+      t_end: end time (scene units); default ``scene.t_end``. The run ends exactly there.
+      params: traced parameters (default ``scene.params``).
+      dtype: float dtype of the run (default: float64 if ``jax_enable_x64`` else float32).
+      chunk_steps: steps between host checks (default ``scene.config.chunk_steps``).
+      save_every: record a :class:`Frame` every this much simulated time (None: first/last).
+      progress: show a tqdm bar (default: only when stderr is a terminal).
+      on_cg_failure: ``"raise"`` (default) or ``"warn"`` when a CG solve ends above
+        ``cg_check * cg_tol``.
+      max_steps: safety cap on the number of steps.
+    """
+    if on_cg_failure not in ("raise", "warn"):
+        raise ValueError(f"on_cg_failure must be 'raise' or 'warn', got {on_cg_failure!r}")
+    t_end = float(scene.t_end if t_end is None else t_end)
+    if not (np.isfinite(t_end) and t_end > 0):
+        raise ValueError(f"t_end must be > 0 and finite, got {t_end}")
+    params = check_params(scene.params if params is None else params, scene)
+    config, domain = scene.config, scene.domain
+    steps = int(config.chunk_steps if chunk_steps is None else chunk_steps)
+    if steps < 1:
+        raise ValueError(f"chunk_steps must be >= 1, got {steps}")
+    dtype = _default_dtype() if dtype is None else jnp.dtype(dtype)
+    state = scene.state.astype(dtype)
+    params = params.astype(dtype)
+    if progress is None:
+        progress = sys.stderr.isatty()
+
+    search = neighbor_search(config, domain)
+    nbrs = search.allocate(state.position)
+    t_end_arr = jnp.asarray(t_end, dtype)
+    t_end = float(t_end_arr)  # the end time as the run's dtype represents it
+
+    frames = [_frame(state)]
+    next_save = save_every if save_every else None
+    stats = dict(
+        steps=0,
+        chunks=0,
+        reallocations=0,
+        cg_residual_max=0.0,
+        dt_min=float("inf"),
+        dt_max=0.0,
+        compile_time_s=0.0,
+        wall_time_s=0.0,
+    )
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=t_end, unit="t", desc=scene.name, dynamic_ncols=True)
+    t_start = _time.perf_counter()
+    try:
+        while float(state.time) < t_end and stats["steps"] < max_steps:
+            cap = nbrs.idx.shape[-1]
+            args = (state, nbrs, params, t_end_arr)
+            chunk, seconds = compiled_chunk(config, domain, steps, args)
+            stats["compile_time_s"] += seconds
+            new_state, new_nbrs, out = chunk(state, nbrs, params, t_end_arr)
+            if bool(out.overflow):
+                extra = max(8, cap // 2) * (2 ** stats["reallocations"])
+                nbrs = search.allocate(state.position, extra_capacity=extra)
+                stats["reallocations"] += 1
+                continue
+            dts = np.asarray(out.info.dt)
+            taken = int(np.sum(dts > 0))
+            step0 = stats["steps"]
+            bad = _first_bad(new_state)
+            if bad is not None:
+                raise SimulationError(
+                    f"non-finite {bad[0]} at particle {bad[1]} within steps {step0}.."
+                    f"{step0 + taken} (t = {float(state.time):.6g}..{float(new_state.time):.6g});"
+                    " the last good state is in err.last_good_state. Try a smaller cfl or dt_max.",
+                    last_good_state=state,
+                )
+            if bool(out.escaped):
+                pos = np.asarray(new_state.position)
+                fluid = np.asarray(new_state.kind) == FLUID
+                box = np.asarray(domain.box)
+                closed = ~np.asarray(domain.periodic)
+                out_mask = (((pos < 0) | (pos >= box)) & closed).any(-1) & fluid
+                k = int(np.argmax(out_mask))
+                raise SimulationError(
+                    f"fluid particle {k} left the domain (box {domain.box}) at position "
+                    f"{pos[k].tolist()} within steps {step0}..{step0 + taken} "
+                    f"(t <= {float(new_state.time):.6g}); enlarge the tank/box or reduce dt.",
+                    last_good_state=state,
+                )
+            res = np.asarray(out.info.cg_residual)
+            worst = float(res.max()) if res.size else 0.0
+            limit = config.cg_check * config.tolerance(dtype)
+            if worst > limit or not np.isfinite(worst):
+                k = int(np.argmax(res))
+                msg = (
+                    f"pressure CG did not converge at step {step0 + k}: relative residual "
+                    f"{worst:.3e} > {limit:.1e} (cg_check * cg_tol); raise Config.cg_maxiter "
+                    f"(now {config.cg_maxiter}) or loosen Config.cg_tol"
+                )
+                if on_cg_failure == "raise":
+                    raise SimulationError(msg, last_good_state=state)
+                warnings.warn(msg, CGConvergenceWarning, stacklevel=2)
+            stats["cg_residual_max"] = max(stats["cg_residual_max"], worst)
+            if taken:
+                stats["dt_min"] = min(stats["dt_min"], float(dts[dts > 0].min()))
+                stats["dt_max"] = max(stats["dt_max"], float(dts.max()))
+            if taken == 0 and float(new_state.time) < t_end:
+                raise SimulationError(
+                    f"the run made no progress at t = {float(state.time):.9g} < t_end = {t_end}"
+                    " (time step underflow); report this with the scene",
+                    last_good_state=state,
+                )
+            stats["steps"] += taken
+            stats["chunks"] += 1
+            state, nbrs = new_state, new_nbrs
+            t_now = float(state.time)
+            if next_save is not None and t_now >= next_save - 1e-12 * t_end:
+                frames.append(_frame(state))
+                while next_save <= t_now + 1e-12 * t_end:
+                    next_save += save_every
+            if bar is not None:
+                bar.n = min(t_now, t_end)
+                bar.set_postfix(steps=stats["steps"], cg_res=f"{worst:.1e}", refresh=False)
+                bar.refresh()
+    finally:
+        if bar is not None:
+            bar.close()
+    if frames[-1].time != float(state.time):
+        frames.append(_frame(state))
+    stats["wall_time_s"] = _time.perf_counter() - t_start - stats["compile_time_s"]
+    stats["neighbor_capacity"] = int(nbrs.idx.shape[-1])
+    stats["num_particles"] = int(state.position.shape[0])
+    stats["num_fluid"] = int(np.sum(np.asarray(state.kind) == FLUID))
+    stats["particle_steps_per_s"] = (
+        stats["num_particles"] * stats["steps"] / max(stats["wall_time_s"], 1e-12)
+    )
+    stats["dtype"] = str(dtype)
+    return Result(state=state, stats=stats, frames=frames, scene=scene, params=params)

@@ -1,0 +1,115 @@
+"""Validation measures against exact solutions and experiments (``../shared/METHOD.md`` section 6).
+
+* shock tubes: L1 errors of density, velocity and pressure against the exact Riemann solution,
+  shock and contact positions, overshoot behind the shock;
+* dam break: surge front ``Z(t)`` and its mean relative deviation from Martin & Moyce (1952);
+* hydrostatic tank: bottom pressure against ``rho g H``.
+"""
+
+from __future__ import annotations
+
+import csv
+from importlib import resources
+
+import numpy as np
+
+from .riemann import sample, wave_positions
+from .state import FLUID
+
+__all__ = [
+    "martin_moyce",
+    "shock_tube_errors",
+    "dam_break_front",
+    "front_deviation",
+    "bottom_pressure",
+]
+
+
+def martin_moyce() -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Martin & Moyce (1952) surge-front data: series -> ``(T, Z/a)`` arrays."""
+    text = resources.files("mpsas_jax").joinpath("data/martin_moyce_1952.csv").read_text()
+    rows = [r for r in text.splitlines() if r and not r.startswith("#")]
+    out: dict[str, list] = {}
+    for rec in csv.DictReader(rows):
+        out.setdefault(rec["series"], []).append((float(rec["T"]), float(rec["Z_over_a"])))
+    return {k: (np.array([t for t, _ in v]), np.array([z for _, z in v])) for k, v in out.items()}
+
+
+def shock_tube_errors(state, scene, t=None) -> dict:
+    """L1 errors (mean over fluid particles) and wave diagnostics of a shock-tube state."""
+    prob = scene.reference
+    t = float(np.asarray(state.time)) if t is None else float(t)
+    fluid = np.asarray(state.kind) == FLUID
+    x = scene.physical_position(state.position)[fluid, 0]
+    rho = np.asarray(state.density)[fluid]
+    u = np.asarray(state.velocity)[fluid, 0]
+    p = np.asarray(state.pressure)[fluid]
+    re, ue, pe = sample(prob, x, t)
+    waves = wave_positions(prob, t)
+    out = {
+        "l1_density": float(np.mean(np.abs(rho - re))),
+        "l1_velocity": float(np.mean(np.abs(u - ue))),
+        "l1_pressure": float(np.mean(np.abs(p - pe))),
+        "exact_waves": {k: float(v) for k, v in waves.items()},
+    }
+    for side in ("right_shock", "left_shock"):
+        if side in waves:
+            xs = waves[side]
+            ps, _ = prob.star()
+            # the measured shock: where the pressure crosses the mid value between the star
+            # pressure and the undisturbed one, searched near the exact position
+            p_far = prob.right[2] if side == "right_shock" else prob.left[2]
+            mid = 0.5 * (ps + p_far)
+            order = np.argsort(x)
+            xo, po = x[order], p[order]
+            win = np.abs(xo - xs) < 0.15 * (prob.x_range[1] - prob.x_range[0])
+            if win.sum() > 2:
+                xw, pw = xo[win], po[win]
+                s = np.sign(pw - mid)
+                k = np.where(np.diff(s) != 0)[0]
+                if k.size:
+                    kk = k[-1] if side == "right_shock" else k[0]
+                    x_meas = xw[kk] + (mid - pw[kk]) * (xw[kk + 1] - xw[kk]) / (pw[kk + 1] - pw[kk])
+                    out[f"{side}_measured"] = float(x_meas)
+                    out[f"{side}_error"] = float(x_meas - xs)
+    return out
+
+
+def dam_break_front(state_or_frame, scene) -> float:
+    """Surge front ``Z``: largest ``x`` of fluid particles from the back wall (+ ``l0/2``)."""
+    fluid = np.asarray(state_or_frame.kind) == FLUID
+    x = scene.physical_position(state_or_frame.position)[fluid, 0]
+    return float(x.max() + 0.5 * scene.config.l0)
+
+
+def front_deviation(times, fronts, reference) -> dict:
+    """Mean relative deviation of ``Z/a`` from Martin & Moyce before the front hits the wall.
+
+    The simulated front is interpolated at each experimental ``T`` with ``Z/a`` below the far
+    wall (``tank_width / a``); the measure is ``mean |Z_sim - Z_exp| / Z_exp`` over them.
+    """
+    a, g = reference.a, reference.g
+    T = np.asarray(times) * np.sqrt(2 * g / a)
+    Z = np.asarray(fronts) / a
+    wall = reference.tank_width / a
+    devs, points = [], []
+    for series, (Te, Ze) in martin_moyce().items():
+        for te, ze in zip(Te, Ze):
+            if ze < wall and T.min() <= te <= T.max():
+                zs = float(np.interp(te, T, Z))
+                devs.append((zs - ze) / ze)
+                points.append(dict(series=series, T=float(te), Z_exp=float(ze), Z_sim=zs))
+    devs = np.asarray(devs)
+    return {
+        "mean_relative_deviation": float(np.mean(np.abs(devs))) if devs.size else float("nan"),
+        "mean_signed_deviation": float(np.mean(devs)) if devs.size else float("nan"),
+        "points": points,
+    }
+
+
+def bottom_pressure(state_or_frame, scene, layer: float = 1.0) -> float:
+    """Mean pressure of fluid particles within ``layer * l0`` of the bottom."""
+    fluid = np.asarray(state_or_frame.kind) == FLUID
+    y = scene.physical_position(state_or_frame.position)[:, 1]
+    sel = fluid & (y < layer * scene.config.l0)
+    return float(np.asarray(state_or_frame.pressure)[sel].mean())

@@ -1,0 +1,69 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from mpsas_jax.cli import main
+
+
+def test_list(capsys):
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    for name in ("dam_break", "hydrostatic", "shock_tube"):
+        assert name in out
+
+
+def test_unknown_scene_exits_2(capsys):
+    assert main(["run", "nope"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown scene 'nope'" in err and "shock_tube" in err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_unknown_parameter_exits_2(capsys):
+    assert main(["run", "shock_tube", "--set", "alpha=1"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown parameter 'alpha'" in err and "av_alpha" in err
+
+
+def test_bad_value_exits_2(capsys):
+    assert main(["run", "shock_tube", "--set", "resolution=-3"]) == 2
+    assert "resolution must be" in capsys.readouterr().err
+
+
+def test_run_writes_outputs(tmp_path):
+    out = tmp_path / "st"
+    rc = main(
+        [
+            "run",
+            "shock_tube",
+            "--set",
+            "resolution=40",
+            "--set",
+            "av_alpha=0.8",
+            "--t-end",
+            "0.02",
+            "--out",
+            str(out),
+            "--frames",
+            "2",
+        ]
+    )
+    assert rc == 0
+    data = np.load(out / "final.npz")
+    assert set(data.files) == {"position", "velocity", "density", "pressure", "kind"}
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["scene"] == "shock_tube"
+    assert summary["params"]["av_alpha"] == pytest.approx(0.8)
+    assert summary["stats"]["steps"] > 0
+    assert "l1_density" in summary["errors"]
+    assert (out / "profiles.png").stat().st_size > 1000
+
+
+def test_console_script_entry_point():
+    r = subprocess.run(
+        [sys.executable, "-m", "mpsas_jax.cli", "list"], capture_output=True, text=True, timeout=300
+    )
+    assert r.returncode == 0 and "dam_break" in r.stdout

@@ -1,0 +1,68 @@
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from helpers import lattice
+
+import mpsas_jax as m
+from mpsas_jax.neighbors import Domain, NeighborSearch, build_pairs
+
+
+def _pair_set(idx, n):
+    idx = np.asarray(idx)
+    return {(i, int(j)) for i in range(n) for j in idx[i] if j < n}
+
+
+@pytest.mark.parametrize("periodic", [(False, False), (False, True)])
+def test_neighbor_list_matches_brute_force(periodic):
+    pts = lattice(2, 14, l0=0.1, jitter=0.3, seed=4) + 0.5
+    box = (2.5, 1.4 + 1e-9) if periodic[1] else (2.5, 2.5)
+    pts[:, 1] = np.mod(pts[:, 1], box[1]) if periodic[1] else pts[:, 1]
+    dom = Domain(box=box, periodic=periodic)
+    cutoff = 0.31
+    search = NeighborSearch(domain=dom, cutoff=cutoff, skin=0.0)
+    x = jnp.asarray(pts)
+    nbrs = search.allocate(x)
+    got = _pair_set(nbrs.idx, len(pts))
+    d = np.asarray(dom.displacement(x[None, :, :], x[:, None, :]))
+    r = np.sqrt((d**2).sum(-1))
+    ref = {(i, j) for i in range(len(pts)) for j in range(len(pts)) if i != j and r[i, j] < cutoff}
+    assert ref <= got  # every true pair is listed
+    pairs = build_pairs(x, nbrs.idx, dom)
+    listed_close = int(np.sum(np.asarray(pairs.valid) & (np.asarray(pairs.r2) < cutoff**2)))
+    assert listed_close == len(ref)
+
+
+def test_overflow_sets_flag_inside_jit():
+    pts = lattice(2, 10, l0=0.1) + 0.5
+    dom = Domain(box=(2.0, 2.0), periodic=(False, False))
+    search = NeighborSearch(domain=dom, cutoff=0.21, skin=0.0, capacity_multiplier=1.0)
+    nbrs = search.allocate(jnp.asarray(pts))
+    squeezed = jnp.asarray(0.5 + (pts - 0.5) * 0.5)  # compress by 2: more neighbours
+
+    @jax.jit
+    def upd(x, nb):
+        return search.update(x, nb)
+
+    assert bool(search.overflowed(upd(squeezed, nbrs)))
+    assert not bool(search.overflowed(upd(jnp.asarray(pts), nbrs)))
+
+
+def test_overflow_reallocation_reproduces_ample_capacity_run():
+    """Colliding flows compress the gas: a tight list overflows, is reallocated and the chunk
+    is redone; the result equals a run that started with ample capacity."""
+    scene = m.scenes.shock_tube(left=(1.0, 1.0, 1.0), right=(1.0, -1.0, 1.0), resolution=60)
+    tight = scene.replace(config=scene.config.replace(capacity_multiplier=1.0, chunk_steps=10))
+    ample = scene.replace(config=scene.config.replace(capacity_multiplier=3.0, chunk_steps=10))
+    r_t = m.simulate(tight, 0.08)
+    r_a = m.simulate(ample, 0.08)
+    assert r_t.stats["reallocations"] >= 1
+    assert r_a.stats["reallocations"] == 0
+    assert r_t.stats["steps"] == r_a.stats["steps"]
+    # Same pairs, same arithmetic order; only the number of zero padding slots differs, which
+    # can change XLA's reduction tree, hence 1e-12 rather than bitwise.
+    for f in ("position", "velocity", "density", "pressure"):
+        np.testing.assert_allclose(
+            getattr(r_t.state, f), getattr(r_a.state, f), rtol=1e-12, atol=1e-12
+        )
+    assert float(r_t.state.density.max()) > 1.5  # it did compress

@@ -1,0 +1,41 @@
+import numpy as np
+import pytest
+from test_effects import periodic_gas
+
+import mpsas_jax as m
+from mpsas_jax import effects as fx
+
+
+def test_run_ends_exactly_at_t_end():
+    scene = periodic_gas([fx.IdealGas()], velocity=lambda p: 0.1 * np.ones_like(p))
+    for t_end in (0.0123, 0.05):
+        r = m.simulate(scene, t_end, chunk_steps=7)
+        assert float(r.state.time) == t_end
+
+
+def test_cfl_limit_respected():
+    """Gas at rest, c = sqrt(1.4): dt = cfl l0 / c."""
+    scene = periodic_gas([fx.IdealGas()])
+    r = m.simulate(scene, 0.02)
+    c = np.sqrt(1.4)
+    expect = scene.config.cfl * scene.config.l0 / c
+    assert r.stats["dt_max"] == pytest.approx(expect, rel=1e-6)
+
+
+def test_viscous_limit_and_fixed_dt():
+    scene = periodic_gas([fx.IdealGas(), fx.Viscosity()], nu=1.0)
+    r = m.simulate(scene, 0.001)
+    assert r.stats["dt_max"] <= scene.config.viscous_number * scene.config.l0**2 / 1.0 + 1e-15
+    fixed = scene.replace(config=scene.config.replace(fixed_dt=True, dt_max=1e-4))
+    r = m.simulate(fixed, 0.00105)
+    assert r.stats["steps"] == 11
+    assert r.stats["dt_max"] == pytest.approx(1e-4)
+    assert float(r.state.time) == 0.00105
+
+
+def test_second_run_of_same_shape_does_not_recompile():
+    scene = periodic_gas([fx.IdealGas()])
+    m.simulate(scene, 0.01)
+    again = scene.replace(params=scene.params.replace(gamma=1.6))
+    r = m.simulate(again, 0.01)
+    assert r.stats["compile_time_s"] == 0.0
