@@ -111,7 +111,11 @@ def _pictures(scene, result, out: Path) -> list[str]:
         frames = result.frames
         picks = sorted(set(np.linspace(0, len(frames) - 1, min(4, len(frames))).astype(int)))
         fig, axes = plt.subplots(1, len(picks), figsize=(4.2 * len(picks), 3.6), squeeze=False)
-        vmax = max(float(np.max(frames[k].pressure)) for k in picks) or 1.0
+        # a robust colour scale: impact spikes would otherwise wash out the picture
+        vmax = (
+            max(float(np.percentile(frames[k].pressure[frames[k].kind == 0], 99)) for k in picks)
+            or 1.0
+        )
         for ax, k in zip(axes[0], picks):
             plot.scatter(frames[k], "pressure", scene=scene, ax=ax, vmin=0, vmax=vmax)
         fig.tight_layout()

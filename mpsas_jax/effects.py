@@ -25,6 +25,7 @@ import dataclasses
 import jax.numpy as jnp
 
 from . import operators as ops
+from .kernel import weight
 from .state import DUMMY
 
 __all__ = [
@@ -141,8 +142,15 @@ class Liquid(Material):
         return jnp.full(p_star.shape, 1.0, p_star.dtype) / (ctx.dt * ctx.params.sound_speed) ** 2
 
     def pressure_source(self, ctx):
-        n0 = ctx.config.n0
-        return ctx.params.relaxation * (ctx.n - n0) / (n0 * ctx.dt**2)
+        """``gamma_r (n* - n0)/(n0 dt^2)`` with ``n*`` the number density at the predicted
+        positions ``x* = x^n + dt u*`` (evaluated on the same pair table)."""
+        c = ctx.config
+        pairs = ctx.pairs
+        u = ctx.u_star
+        rij = pairs.rij + ctx.dt * (pairs.gather(u) - u[:, None, :])
+        w_star = jnp.where(pairs.valid, weight(jnp.sum(rij * rij, -1), c.re_density * c.l0), 0.0)
+        n_star = jnp.sum(w_star, -1)
+        return ctx.params.relaxation * (n_star - c.n0) / (c.n0 * ctx.dt**2)
 
     def signal_speed(self, state, params):
         return jnp.zeros_like(state.density)

@@ -51,6 +51,7 @@ class Context:
     rho: Any = None
     p: Any = None
     sound_speed: Any = None
+    u_star: Any = None
 
 
 @jax.tree_util.register_dataclass
@@ -144,6 +145,7 @@ def make_step(config: Config, domain: Domain):
                 heat.append(e.heating(ctx))
         a = _sum(accel, state.velocity)
         u_star = jnp.where(ctx.moving[:, None], state.velocity + dt * a, 0.0)
+        ctx.u_star = u_star
         q = _sum(heat, ctx.p)
         p_star = (
             ctx.p + dt * (params.gamma - 1.0) * q if any(h is not None for h in heat) else ctx.p
@@ -161,6 +163,13 @@ def make_step(config: Config, domain: Domain):
                     sources.append(e.pressure_source(ctx))
             lap_coef = 2 * config.dim / (config.lam * config.n0_laplacian)
             coupling = lap_coef * w_l * solid[:, None]
+            if walls:
+                # Wall particles couple to fluid only (no wall-wall edges): a wall's pressure is
+                # the fluid's, extrapolated through its own row, and the walls do not conduct
+                # pressure among themselves (which would dilute the hydrostatic head).
+                fluid_f = (~fixed).astype(coupling.dtype)
+                coupling = coupling * jnp.maximum(fluid_f[:, None], pairs.gather(fluid_f))
+                solid = solid * jnp.where(fixed, jnp.sum(coupling, -1) > 0, True)
             kappa = material.kappa(ctx, p_star) * solid
             div_u = ops.divergence(pairs, w_g, u_star, config.n0)
             rhs = kappa * p_star - div_u / dt + _sum(sources, p_star)

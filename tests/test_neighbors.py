@@ -2,6 +2,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import tol_for
 from helpers import lattice
 
 import mpsas_jax as m
@@ -48,21 +49,20 @@ def test_overflow_sets_flag_inside_jit():
     assert not bool(search.overflowed(upd(jnp.asarray(pts), nbrs)))
 
 
-def test_overflow_reallocation_reproduces_ample_capacity_run():
+def test_overflow_reallocation_reproduces_ample_capacity_run(dtype):
     """Colliding flows compress the gas: a tight list overflows, is reallocated and the chunk
     is redone; the result equals a run that started with ample capacity."""
     scene = m.scenes.shock_tube(left=(1.0, 1.0, 1.0), right=(1.0, -1.0, 1.0), resolution=60)
     tight = scene.replace(config=scene.config.replace(capacity_multiplier=1.0, chunk_steps=10))
     ample = scene.replace(config=scene.config.replace(capacity_multiplier=3.0, chunk_steps=10))
-    r_t = m.simulate(tight, 0.08)
-    r_a = m.simulate(ample, 0.08)
+    r_t = m.simulate(tight, 0.08, dtype=dtype)
+    r_a = m.simulate(ample, 0.08, dtype=dtype)
     assert r_t.stats["reallocations"] >= 1
     assert r_a.stats["reallocations"] == 0
     assert r_t.stats["steps"] == r_a.stats["steps"]
     # Same pairs, same arithmetic order; only the number of zero padding slots differs, which
-    # can change XLA's reduction tree, hence 1e-12 rather than bitwise.
+    # can change XLA's reduction tree, hence a few ulps rather than bitwise.
+    tol = tol_for(dtype, 1e-12, 1e-5)
     for f in ("position", "velocity", "density", "pressure"):
-        np.testing.assert_allclose(
-            getattr(r_t.state, f), getattr(r_a.state, f), rtol=1e-12, atol=1e-12
-        )
+        np.testing.assert_allclose(getattr(r_t.state, f), getattr(r_a.state, f), rtol=tol, atol=tol)
     assert float(r_t.state.density.max()) > 1.5  # it did compress

@@ -67,7 +67,8 @@ def _tank_scene(name, fluid_pts, width, height, l0, config, params, t_end, refer
     margin = 2.0 * l0
     origin = (layers * l0 + margin, layers * l0 + margin)
     pos = pos + np.asarray(origin)
-    box = (width + 2 * (layers * l0 + margin), height + layers * l0 + 2 * margin)
+    # open sky above the tank (as tall again as the tank) so a splash stays inside the box
+    box = (width + 2 * (layers * l0 + margin), 2 * height + layers * l0 + 2 * margin)
     domain = Domain(box=box, periodic=(False, False))
     n = len(pos)
     rho0 = float(params.rest_density)
@@ -110,7 +111,8 @@ def dam_break(
       resolution: particles across the column width ``a`` (``l0 = a/resolution``).
       viscosity: kinematic viscosity (m^2/s).
       g: gravity (m/s^2).
-      t_end: default end time: ``T = t sqrt(2g/a) = 10`` (well past the impact).
+      t_end: default end time: ``T = t sqrt(2g/a) = 6`` (through the impact on the far wall;
+        runs to ``T = 10`` are not yet stable, see the README's limits).
     """
     a, h = (float(v) for v in column)
     width, height = (float(v) for v in tank)
@@ -136,7 +138,7 @@ def dam_break(
     u_ref = np.sqrt(2 * g * h)
     config = _liquid_config(l0, dt_max=0.2 * l0 / u_ref, viscosity_on=viscosity > 0)
     params = Params(gravity=(0.0, -g), viscosity=viscosity).astype(np.float64)
-    t_end = 10.0 / np.sqrt(2 * g / a) if t_end is None else float(t_end)
+    t_end = 6.0 / np.sqrt(2 * g / a) if t_end is None else float(t_end)
     _check_positive("t_end", t_end)
     ref = DamBreakReference(a=a, column_height=h, tank_width=width, g=g)
     opts = dict(
