@@ -6,6 +6,7 @@ prediction, a matrix-free Helmholtz pressure equation solved by CG, and a correc
 """
 
 from . import effects as effects
+from . import io as io
 from . import operators as operators
 from . import plot as plot
 from . import riemann as riemann

@@ -66,6 +66,9 @@ def make_chunk(config: Config, domain: Domain, steps: int):
             # would make the compressibility term 1/dt^2 overflow)
             running = remaining > eps
             last = remaining <= dt * (1 + 1e-6) + eps
+            # two equal steps instead of a full one and a sliver: a tiny last step would make
+            # the liquid's 1/dt and 1/dt^2 source terms jump
+            dt = jnp.where(remaining < 2 * dt, 0.5 * remaining, dt)
             dt = jnp.where(last, remaining, dt)
             dt = jnp.where(running, dt, jnp.asarray(config.dt_max, dtype))
             nbrs = search.update(state.position, nbrs)

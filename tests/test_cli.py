@@ -67,3 +67,33 @@ def test_console_script_entry_point():
         [sys.executable, "-m", "mpsas_jax.cli", "list"], capture_output=True, text=True, timeout=300
     )
     assert r.returncode == 0 and "dam_break" in r.stdout
+
+
+def test_vtu_output_reads_back(tmp_path):
+    meshio = pytest.importorskip("meshio")
+    out = tmp_path / "st"
+    rc = main(
+        [
+            "run",
+            "shock_tube",
+            "--set",
+            "resolution=30",
+            "--t-end",
+            "0.01",
+            "--out",
+            str(out),
+            "--frames",
+            "2",
+            "--format",
+            "vtu",
+        ]
+    )
+    assert rc == 0
+    pvd = (out / "vtu" / "frame.pvd").read_text()
+    files = sorted((out / "vtu").glob("frame_*.vtu"))
+    assert len(files) >= 2 and all(f.name in pvd for f in files)
+    final = np.load(out / "final.npz")
+    mesh = meshio.read(files[-1])
+    assert set(mesh.point_data) >= {"velocity", "density", "pressure", "kind"}
+    np.testing.assert_allclose(mesh.point_data["pressure"], final["pressure"], rtol=1e-12)
+    assert mesh.points.shape == (len(final["kind"]), 3)
