@@ -74,7 +74,12 @@ class Material(Effect):
 class IdealGas(Material):
     """Ideal gas ``P = (gamma - 1) rho e`` (Arai & Koshizuka, MPS-AS).
 
-    * density by mass summation ``rho_i = sum_j m_j w_ij / (n0 l0^d)``;
+    * density by mass summation ``rho_i = sum_j m_j w_ij / (n0 l0^d)`` (default), or by the
+      continuity equation ``D rho/Dt = -rho div u`` with the MPS divergence
+      (``continuity=True``). The number density over-counts a 1D compression by
+      ``re sum(1/r) / (2 n0)`` (1.42 at ``re = 2.1 l0``), which would make the explicit
+      ``grad rho`` term too stiff and sound too fast (c = 1.14 instead of 1 in the acoustic
+      test); the continuity density responds exactly to linear compression;
     * explicit term ``-(p/rho) grad rho`` with ``p = P/rho = (gamma-1) e``; together with the
       implicit part it carries sound at ``c^2 = gamma P / rho`` (``../shared/METHOD.md`` section 2);
     * pressure equation diagonal ``kappa = 1/(dt^2 (gamma-1) max(p*, eps))``;
@@ -83,14 +88,31 @@ class IdealGas(Material):
     Attributes:
       p_floor: the floor ``eps`` of ``p*`` in ``kappa``, relative to ``max(p*)`` (keeps the
         operator definite).
+      continuity: evolve the density by the continuity equation (True) or sum it (False).
+        True carries sound at the right speed (tests/test_acoustics.py); it is not yet the
+        default because with equal-spacing, fixed-radius operators Sod then opens a void at
+        the contact (the operators need per-particle volumes and radii first).
     """
 
     p_floor: float = 1e-10
+    continuity: bool = False
     stabilised_gradient = False
 
     def density(self, ctx):
+        if self.continuity:
+            return ctx.state.density
         l0d = ctx.config.l0**ctx.config.dim
         return jnp.sum(ctx.w_n * ctx.pairs.gather(ctx.state.mass), -1) / (ctx.config.n0 * l0d)
+
+    def update_density(self, ctx, u_new):
+        """``rho^{n+1} = rho^n exp(-dt <div u^{n+1}>)`` (continuity; positive by construction).
+
+        Only with ``continuity=True``; the summation density otherwise comes from positions.
+        """
+        if not self.continuity:
+            return ctx.rho
+        div = ops.divergence(ctx.pairs, ctx.w_g, u_new, ctx.config.n0)
+        return ctx.rho * jnp.exp(-ctx.dt * div)
 
     def specific_pressure(self, ctx):
         return (ctx.params.gamma - 1.0) * ctx.state.energy
@@ -137,6 +159,9 @@ class Liquid(Material):
 
     def specific_pressure(self, ctx):
         return ctx.state.pressure / ctx.params.rest_density
+
+    def update_density(self, ctx, u_new):
+        return ctx.rho
 
     def kappa(self, ctx, p_star):
         return jnp.full(p_star.shape, 1.0, p_star.dtype) / (ctx.dt * ctx.params.sound_speed) ** 2

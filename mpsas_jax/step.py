@@ -193,10 +193,12 @@ def make_step(config: Config, domain: Domain):
                 u_new = e.after_correction(ctx, u_new)
         x_new = domain.wrap(state.position + dt * u_new)
         pressure, energy = material.finish(ctx, p_new)
+        rho_new = material.update_density(ctx, u_new)
+        pressure = pressure * (rho_new / ctx.rho)  # P = rho p with the end-of-step density
         new = state.replace(
             position=x_new,
             velocity=u_new,
-            density=ctx.rho,
+            density=rho_new,
             pressure=pressure,
             energy=energy,
             time=state.time + dt,

@@ -6,6 +6,15 @@ import mpsas_jax as m
 from mpsas_jax import effects as fx
 
 
+def test_last_steps_are_split_evenly():
+    """No sliver step at the end: the last two steps share what is left."""
+    scene = periodic_gas([fx.IdealGas()])
+    dt = scene.config.cfl * scene.config.l0 / np.sqrt(1.4)
+    r = m.simulate(scene, 3.5 * dt)
+    assert r.stats["steps"] == 4
+    assert r.stats["dt_min"] == pytest.approx(0.75 * dt, rel=1e-9)
+
+
 def test_run_ends_exactly_at_t_end():
     scene = periodic_gas([fx.IdealGas()], velocity=lambda p: 0.1 * np.ones_like(p))
     for t_end in (0.0123, 0.05):
@@ -16,7 +25,7 @@ def test_run_ends_exactly_at_t_end():
 def test_cfl_limit_respected():
     """Gas at rest, c = sqrt(1.4): dt = cfl l0 / c."""
     scene = periodic_gas([fx.IdealGas()])
-    r = m.simulate(scene, 0.02)
+    r = m.simulate(scene, 0.1)  # long enough for full CFL steps before the two last ones
     c = np.sqrt(1.4)
     expect = scene.config.cfl * scene.config.l0 / c
     assert r.stats["dt_max"] == pytest.approx(expect, rel=1e-6)
