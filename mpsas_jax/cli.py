@@ -147,7 +147,7 @@ def _run(args) -> int:
     builder, pvals = _parse_sets(args.set, scene)
     try:
         if builder:
-            scene = scenes.get(args.scene, **{**_builder_defaults(scene), **builder})
+            scene = scenes.get(args.scene, **{**scene.options, **builder})
         if pvals:
             scene = scene.replace(params=scene.params.replace(**pvals))
     except (TypeError, ValueError) as e:
@@ -192,10 +192,6 @@ def _run(args) -> int:
     return 0
 
 
-def _builder_defaults(scene):
-    return dict(scene.options)
-
-
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="mpsas", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="cmd")
@@ -224,8 +220,7 @@ def main(argv=None) -> int:
             from . import scenes
 
             for name in scenes.available():
-                doc = (scenes.get.__globals__["_BUILDERS"][name].__doc__ or "").splitlines()[0]
-                print(f"{name:12s} {doc}")
+                print(f"{name:12s} {scenes.describe(name)}")
             return 0
         if args.cmd == "run":
             return _run(args)

@@ -18,6 +18,13 @@ def available() -> list[str]:
     return sorted(_BUILDERS)
 
 
+def describe(name: str) -> str:
+    """First line of the builder's docstring for scene ``name``."""
+    if name not in _BUILDERS:
+        raise ValueError(f"unknown scene {name!r}; valid scenes are {available()}")
+    return (_BUILDERS[name].__doc__ or "").strip().splitlines()[0]
+
+
 def get(name: str, **kwargs) -> Scene:
     """Build scene ``name`` with builder keyword arguments ``kwargs``."""
     if name not in _BUILDERS:
