@@ -133,9 +133,9 @@ class IdealGas(Material):
         """The pressure used in the correction: ``p >= 0``."""
         return jnp.maximum(p_new, 0.0)
 
-    def finish(self, ctx, p_new):
+    def finish(self, ctx, p_new, rho_new):
         energy = p_new / (ctx.params.gamma - 1.0)
-        return ctx.rho * p_new, energy
+        return rho_new * p_new, energy
 
 
 @dataclasses.dataclass(frozen=True)
@@ -170,10 +170,8 @@ class Liquid(Material):
         """``gamma_r (n* - n0)/(n0 dt^2)`` with ``n*`` the number density at the predicted
         positions ``x* = x^n + dt u*`` (evaluated on the same pair table)."""
         c = ctx.config
-        pairs = ctx.pairs
-        u = ctx.u_star
-        rij = pairs.rij + ctx.dt * (pairs.gather(u) - u[:, None, :])
-        w_star = jnp.where(pairs.valid, weight(jnp.sum(rij * rij, -1), c.re_density * c.l0), 0.0)
+        _, r2 = ctx.pairs.advanced(ctx.u_star, ctx.dt)
+        w_star = jnp.where(ctx.pairs.valid, weight(r2, c.re_density * c.l0), 0.0)
         n_star = jnp.sum(w_star, -1)
         return ctx.params.relaxation * (n_star - c.n0) / (c.n0 * ctx.dt**2)
 
@@ -184,7 +182,7 @@ class Liquid(Material):
         """The pressure used in the correction: negative values clipped to 0 if asked."""
         return jnp.maximum(p_new, 0.0) if self.clip_negative else p_new
 
-    def finish(self, ctx, p_new):
+    def finish(self, ctx, p_new, rho_new):
         return ctx.params.rest_density * p_new, jnp.zeros_like(p_new)
 
 
@@ -314,8 +312,7 @@ class Collisions(Effect):
     def after_correction(self, ctx, u):
         pairs = ctx.pairs
         u_j = pairs.gather(u)
-        rij = pairs.rij + ctx.dt * (u_j - u[:, None, :])  # x_j - x_i at the end of the step
-        r2 = jnp.sum(rij * rij, -1)
+        rij, r2 = pairs.advanced(u, ctx.dt)  # x_j - x_i at the end of the step
         dc = self.distance * ctx.config.l0
         close = pairs.valid & (r2 < dc * dc) & (r2 > 0)
         inv_r = jnp.where(close, 1.0 / jnp.sqrt(jnp.where(close, r2, 1.0)), 0.0)

@@ -152,6 +152,11 @@ class Pairs:
         """``field[j]`` for every slot: ``(N, K, ...)``."""
         return field[self.j]
 
+    def advanced(self, velocity, dt):
+        """``(rij, r2)`` after every particle moved by ``dt * velocity`` (same slots)."""
+        rij = self.rij + dt * (self.gather(velocity) - velocity[:, None, :])
+        return rij, jnp.sum(rij * rij, axis=-1)
+
 
 def build_pairs(position, idx, domain: Domain) -> Pairs:
     """Pair table from positions ``(N, d)`` and a jax-md Dense ``idx`` ``(N, K)`` (padding = N)."""

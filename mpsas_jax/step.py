@@ -192,9 +192,8 @@ def make_step(config: Config, domain: Domain):
             with jax.named_scope(type(e).__name__):
                 u_new = e.after_correction(ctx, u_new)
         x_new = domain.wrap(state.position + dt * u_new)
-        pressure, energy = material.finish(ctx, p_new)
         rho_new = material.update_density(ctx, u_new)
-        pressure = pressure * (rho_new / ctx.rho)  # P = rho p with the end-of-step density
+        pressure, energy = material.finish(ctx, p_new, rho_new)
         new = state.replace(
             position=x_new,
             velocity=u_new,

@@ -95,5 +95,6 @@ def test_vtu_output_reads_back(tmp_path):
     final = np.load(out / "final.npz")
     mesh = meshio.read(files[-1])
     assert set(mesh.point_data) >= {"velocity", "density", "pressure", "kind"}
+    # the same float64 array written to two files: exact up to the VTU text/binary round trip
     np.testing.assert_allclose(mesh.point_data["pressure"], final["pressure"], rtol=1e-12)
     assert mesh.points.shape == (len(final["kind"]), 3)
