@@ -25,6 +25,8 @@ class Config:
       re_density: kernel radius for number density and gradient, in units of ``l0``.
       re_laplacian: kernel radius for the Laplacian (viscosity, pressure equation), in ``l0``.
       cfl: Courant number: ``dt <= cfl * l0 / max(|u| + c_explicit)``.
+      force_cfl: force criterion ``dt <= force_cfl sqrt(l0 / max|a|)`` applied inside the step
+        (0 disables it); the step may then be shorter than the rollout planned.
       dt_max: upper bound on the step (scene units); ``dt`` a fixed step if ``fixed_dt``.
       fixed_dt: use ``dt_max`` for every step (the last one is shortened to hit ``t_end``).
       viscous_number: ``dt <= viscous_number * l0^2 / nu`` when viscosity is on.
@@ -42,6 +44,7 @@ class Config:
     re_density: float = 2.1
     re_laplacian: float = 3.1
     cfl: float = 0.2
+    force_cfl: float = 0.25
     dt_max: float = 1e-3
     fixed_dt: bool = False
     viscous_number: float = 0.1
@@ -122,7 +125,7 @@ class Config:
 
     @property
     def cutoff(self) -> float:
-        return max(self.re_density, self.re_laplacian) * self.l0
+        return max(self.re_density, self.re_laplacian, self.material.cutoff_radius) * self.l0
 
     @property
     def effect_names(self) -> list[str]:

@@ -8,10 +8,13 @@ of an absent effect is never traced. Hooks that an effect does not override cont
 Hooks (``ctx`` is the per-step :class:`mpsas_jax.step.Context`):
 
 * ``acceleration(ctx)``: explicit term of the prediction ``u* = u^n + dt a``, ``(N, d)``.
-* ``heating(ctx)``: specific heating rate ``de/dt`` entering ``p*`` (gas), ``(N,)``.
+* ``heating(ctx)``: specific heating rate ``de/dt`` (gas), ``(N,)``, evaluated after the
+  correction (``ctx.u_mid`` is the mid-step velocity, so pairwise work terms conserve energy).
 * ``pressure_source(ctx)``: extra right-hand side of the pressure equation, ``(N,)``.
 * ``dirichlet(ctx)``: particles held at ``p = 0`` (free surface), ``(N,)`` bool.
 * ``after_correction(ctx, u)``: velocity fix after the projection (collisions), ``(N, d)``.
+* ``update_state(ctx, new)``: advance fields the effect owns (the switch's ``alpha``).
+* ``max_dt(config, state, params)``: a step bound the effect needs (explicit diffusion).
 
 Materials (exactly one per scene) also give the density, the MPS-AS pressure variable
 ``p = P/rho``, the compressibility diagonal ``kappa`` and the explicit signal speed for the CFL
@@ -36,6 +39,7 @@ __all__ = [
     "Gravity",
     "Viscosity",
     "ArtificialViscosity",
+    "ArtificialConductivity",
     "HeatConduction",
     "FreeSurface",
     "Walls",
@@ -62,41 +66,121 @@ class Effect:
     def after_correction(self, ctx, u):
         return u
 
+    def update_state(self, ctx, new):
+        """Advance state fields the effect owns (e.g. the switch's ``alpha``)."""
+        return new
+
+    def max_dt(self, config, state, params):
+        """An upper bound on the step this effect needs (None: no limit)."""
+        return None
+
 
 class Material(Effect):
     """The equation of state and the compressibility term of the pressure equation."""
 
     #: use the minimum-pressure (stabilised) gradient for the projection
     stabilised_gradient: bool = False
+    #: operators carry the per-particle volume factor ``V_j / l0^d`` (``ctx.w_v``)
+    volume_weighted: bool = False
+    #: per-particle kernel radius (None: the fixed ``Config.re_density``)
+    radius = None
+    #: largest kernel radius the material may use, in ``l0`` (enters the neighbour cutoff)
+    cutoff_radius: float = 0.0
+
+    def divergence(self, ctx, u):
+        """The divergence of the pressure equation's source ``div u* / dt``."""
+        return ops.divergence(ctx.pairs, ctx.w_g, u, ctx.config.n0)
+
+    def correct(self, ctx, u_star, p_new):
+        """Projection ``u^{n+1} = u* - dt <grad p^{n+1}>`` (moving particles)."""
+        grad_p = ops.gradient(
+            ctx.pairs, ctx.w_g, p_new, ctx.config.n0, stabilise=self.stabilised_gradient
+        )
+        return u_star - ctx.dt * grad_p
+
+    def finish(self, ctx, p_new, u_new, heat):
+        """``(rho, P, e)`` at the end of the step."""
+        raise NotImplementedError
 
 
 @dataclasses.dataclass(frozen=True)
 class IdealGas(Material):
-    """Ideal gas ``P = (gamma - 1) rho e`` (Arai & Koshizuka, MPS-AS).
+    """Ideal gas ``P = (gamma - 1) rho e`` (Arai & Koshizuka, MPS-AS), in conservative form.
 
-    * density by mass summation ``rho_i = sum_j m_j w_ij / (n0 l0^d)`` (default), or by the
-      continuity equation ``D rho/Dt = -rho div u`` with the MPS divergence
-      (``continuity=True``). The number density over-counts a 1D compression by
-      ``re sum(1/r) / (2 n0)`` (1.42 at ``re = 2.1 l0``), which would make the explicit
-      ``grad rho`` term too stiff and sound too fast (c = 1.14 instead of 1 in the acoustic
-      test); the continuity density responds exactly to linear compression;
-    * explicit term ``-(p/rho) grad rho`` with ``p = P/rho = (gamma-1) e``; together with the
-      implicit part it carries sound at ``c^2 = gamma P / rho`` (``../shared/METHOD.md`` section 2);
-    * pressure equation diagonal ``kappa = 1/(dt^2 (gamma-1) max(p*, eps))``;
-    * energy ``e^{n+1} = p^{n+1}/(gamma - 1)`` (``p^{n+1} = p* - dt (gamma-1) p* div u^{n+1}``).
+    Density follows the particles by the continuity equation ``D rho/Dt = -rho div u``
+    (``rho^{n+1} = rho^n exp(-dt <div u^{n+1}>)``, positive by construction); the per-particle
+    volume ``V_i = m_i/rho_i`` enters every operator as the factor ``v_j = V_j/l0^d`` on the
+    neighbour's weight (``w^v_ij = w_ij v_j``), so that a contact (a density jump at uniform
+    pressure, hence at smooth volume) carries no spurious force.
+
+    The MPS-AS split of the pressure force ``-(1/rho) grad P = -grad p - (p/rho) grad rho``
+    (``p = P/rho = (gamma-1) e``) is kept, with each part in a pairwise form:
+
+    * prediction (explicit): ``-(p/rho) grad rho`` discretised as
+      ``F(rho p^n) + <grad p^n>``, where ``F(Pi)_i = -(1/rho_i) <grad Pi>^s_i`` is the symmetric
+      (momentum-conserving) pressure force and ``<grad>`` the MPS gradient (both with ``w^v``);
+      in the continuum this is exactly ``-(p/rho) grad rho``;
+    * pressure equation (implicit, the seed's Helmholtz form):
+      ``(lap - kappa) p^{n+1} = div u*/dt - kappa p*``, ``kappa = 1/(dt^2 (gamma-1) p*)``;
+    * correction: ``u^{n+1} = u* - dt [F(rho p^n) + <grad p^n>] + dt F(rho p^{n+1})``, i.e. the
+      whole step applies ``F(rho^n p^{n+1}) = -grad p^{n+1} - (p^{n+1}/rho) grad rho^n`` in
+      conservative form (the implicit ``-grad p`` of the seed's correction, with the explicit
+      density part at the new pressure);
+    * energy: ``e^{n+1} = e^n - dt p^{n+1} <div u_mid> + dt sum(heating)`` with
+      ``u_mid = (u^n + u^{n+1})/2``. The work term uses the divergence that is the adjoint of
+      ``F``, so with the pairwise heating terms total energy is conserved to round-off
+      (``../shared/METHOD.md`` section 2: strong shocks need a conservative energy update).
+
+    Linearised, the explicit ``grad rho`` part and the implicit ``(gamma-1) p`` part together
+    carry sound at ``c^2 = gamma P / rho`` (tests/test_acoustics.py).
 
     Attributes:
-      p_floor: the floor ``eps`` of ``p*`` in ``kappa``, relative to ``max(p*)`` (keeps the
-        operator definite).
-      continuity: evolve the density by the continuity equation (True) or sum it (False).
-        True carries sound at the right speed (tests/test_acoustics.py); it is not yet the
-        default because with equal-spacing, fixed-radius operators Sod then opens a void at
-        the contact (the operators need per-particle volumes and radii first).
+      p_floor: the floor of ``p*`` in ``kappa``, relative to ``max(p*)`` (keeps the operator
+        definite).
+      e_floor: floor of the specific energy after the update, relative to ``max(e)`` (only a
+        near-vacuum cell ever reaches it; it is the one place energy is not conserved).
+      continuity: evolve the density by the continuity equation (True, default) or sum it as
+        ``rho_i = sum_j m_j w_ij / (n0 l0^d)`` (False). The number density over-counts a 1D
+        compression by ``re sum(1/r)/(2 n0)`` (1.42 at ``re = 2.1 l0``), so summation density
+        carries sound 14% too fast; it is kept for comparison.
     """
 
     p_floor: float = 1e-10
-    continuity: bool = False
+    e_floor: float = 1e-12
+    continuity: bool = True
+    corrected: bool = True
+    conservative: bool = True
+    radius: float = 3.5
+    adaptive: bool = False
+    max_radius: float = 4.5
     stabilised_gradient = False
+    volume_weighted = True
+
+    @property
+    def cutoff_radius(self) -> float:
+        return self.max_radius if self.adaptive else self.radius
+
+    def n0(self, dim) -> float:
+        """Lattice number density of the gas's kernel (normalises the uncorrected operators)."""
+        from .kernel import lattice_constants
+
+        return lattice_constants(dim, self.radius)[0]
+
+    def pair_weights(self, ctx):
+        """The gas's own kernel ``w(r_ij; re)``: ``re = radius l0`` (default 3.5 l0: a gas
+        expanded 2.35x along the tube, as behind Sod's rarefaction, keeps a neighbour each side;
+        at 2.1 l0 it has none and the corrected operators turn unstable), or with
+        ``adaptive=True`` ``re_ij = (re_i + re_j)/2``,
+        ``re_i = min(radius (m_i/rho_i)^(1/d), max_radius l0)`` (METHOD.md section 4, ii)."""
+        c = ctx.config
+        if self.adaptive:
+            spacing = (ctx.state.mass / ctx.rho) ** (1.0 / c.dim)
+            re_i = jnp.minimum(self.radius * spacing, self.max_radius * c.l0)
+            re = 0.5 * (re_i[:, None] + ctx.pairs.gather(re_i))
+        else:
+            re = self.radius * c.l0
+        w = jnp.where(ctx.pairs.valid, weight(ctx.pairs.r2, re), 0.0)
+        return w if ctx.include is None else w * ctx.pairs.gather(ctx.include)
 
     def density(self, ctx):
         if self.continuity:
@@ -104,26 +188,29 @@ class IdealGas(Material):
         l0d = ctx.config.l0**ctx.config.dim
         return jnp.sum(ctx.w_n * ctx.pairs.gather(ctx.state.mass), -1) / (ctx.config.n0 * l0d)
 
-    def update_density(self, ctx, u_new):
-        """``rho^{n+1} = rho^n exp(-dt <div u^{n+1}>)`` (continuity; positive by construction).
-
-        Only with ``continuity=True``; the summation density otherwise comes from positions.
-        """
-        if not self.continuity:
-            return ctx.rho
-        div = ops.divergence(ctx.pairs, ctx.w_g, u_new, ctx.config.n0)
-        return ctx.rho * jnp.exp(-ctx.dt * div)
-
     def specific_pressure(self, ctx):
         return (ctx.params.gamma - 1.0) * ctx.state.energy
 
+    def _force(self, ctx, big_p):
+        """``F(Pi)_i = -(1/rho_i) (d/n0) sum_j v_j (Pi_i + Pi_j) r_ij w_ij / r_ij^2``."""
+        if self.conservative:
+            sg = ops.symmetric_gradient(ctx.pairs, ctx.w_v, big_p, ctx.n0_w, scale=ctx.scale)
+        else:
+            sg = ops.gradient(ctx.pairs, ctx.w_v, big_p, ctx.n0_w, scale=ctx.scale)
+        return -sg / ctx.rho[:, None]
+
     def acceleration(self, ctx):
-        grad_rho = ops.gradient(ctx.pairs, ctx.w_g, ctx.rho, ctx.config.n0)
-        return -(ctx.p / ctx.rho)[:, None] * grad_rho
+        grad_p = ops.gradient(ctx.pairs, ctx.w_v, ctx.p, ctx.n0_w, scale=ctx.scale)
+        force = self._force(ctx, ctx.rho * ctx.p)
+        ctx.pressure_force = force  # the whole -grad P/rho at t^n, for the force step limit
+        return force + grad_p
 
     def kappa(self, ctx, p_star):
         floor = self.p_floor * jnp.max(p_star)
         return 1.0 / (ctx.dt**2 * (ctx.params.gamma - 1.0) * jnp.maximum(p_star, floor))
+
+    def divergence(self, ctx, u):
+        return ops.divergence(ctx.pairs, ctx.w_v, u, ctx.n0_w, scale=ctx.scale)
 
     def signal_speed(self, state, params):
         rho = jnp.maximum(state.density, jnp.finfo(state.density.dtype).tiny)
@@ -133,9 +220,22 @@ class IdealGas(Material):
         """The pressure used in the correction: ``p >= 0``."""
         return jnp.maximum(p_new, 0.0)
 
-    def finish(self, ctx, p_new, rho_new):
-        energy = p_new / (ctx.params.gamma - 1.0)
-        return rho_new * p_new, energy
+    def correct(self, ctx, u_star, p_new):
+        explicit = ctx.accelerations[self]
+        return u_star + ctx.dt * (self._force(ctx, ctx.rho * p_new) - explicit)
+
+    def finish(self, ctx, p_new, u_new, heat):
+        st, dt = ctx.state, ctx.dt
+        u_mid = 0.5 * (st.velocity + u_new)
+        de = -p_new * self.divergence(ctx, u_mid) + heat
+        floor = self.e_floor * jnp.max(st.energy)
+        energy = jnp.where(ctx.moving, jnp.maximum(st.energy + dt * de, floor), st.energy)
+        if self.continuity:
+            div = self.divergence(ctx, u_new)
+            rho = jnp.where(ctx.moving, ctx.rho * jnp.exp(-dt * div), ctx.rho)
+        else:
+            rho = ctx.rho
+        return rho, (ctx.params.gamma - 1.0) * rho * energy, energy
 
 
 @dataclasses.dataclass(frozen=True)
@@ -160,9 +260,6 @@ class Liquid(Material):
     def specific_pressure(self, ctx):
         return ctx.state.pressure / ctx.params.rest_density
 
-    def update_density(self, ctx, u_new):
-        return ctx.rho
-
     def kappa(self, ctx, p_star):
         return jnp.full(p_star.shape, 1.0, p_star.dtype) / (ctx.dt * ctx.params.sound_speed) ** 2
 
@@ -182,8 +279,8 @@ class Liquid(Material):
         """The pressure used in the correction: negative values clipped to 0 if asked."""
         return jnp.maximum(p_new, 0.0) if self.clip_negative else p_new
 
-    def finish(self, ctx, p_new, rho_new):
-        return ctx.params.rest_density * p_new, jnp.zeros_like(p_new)
+    def finish(self, ctx, p_new, u_new, heat):
+        return ctx.rho, ctx.params.rest_density * p_new, jnp.zeros_like(p_new)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -217,20 +314,38 @@ def _pair_factor(ctx):
 
 @dataclasses.dataclass(frozen=True)
 class ArtificialViscosity(Effect):
-    """Monaghan (1992) artificial viscosity in MPS gradient form.
+    """Monaghan (1992) artificial viscosity in MPS gradient form, with the Morris & Monaghan
+    (1997) switch.
 
-    ``q_ij = -alpha cbar mu_ij + beta mu_ij^2`` for approaching pairs (``u_ij . r_ij < 0``), with
-    ``mu_ij = h u_ij . r_ij / (r_ij^2 + 0.01 h^2)``, ``h = smoothing * l0`` and ``cbar`` the mean
-    sound speed. It acts as a pairwise repulsion
-    ``a_i = -(d/n0) sum_j f_ij q_ij (x_j - x_i) w_ij / r_ij^2`` with ``f_ij = 2 m_j/(m_i+m_j)``,
-    and heats by ``de_i/dt = (d/(2 n0)) sum_j f_ij q_ij (-(u_ij . x_ij)) w_ij / r_ij^2``, so the
-    total energy of the pair is conserved exactly. ``alpha`` and ``beta`` are traced params.
+    ``q_ij = -alpha_ij cbar mu_ij + beta_ij mu_ij^2`` for approaching pairs
+    (``u_ij . r_ij < 0``), with ``mu_ij = h u_ij . r_ij / (r_ij^2 + 0.01 h^2)``,
+    ``h = smoothing * l0`` and ``cbar`` the mean sound speed. It acts as the pairwise repulsion
+    ``a_i = -(d/n0) sum_j f_ij q_ij (x_j - x_i) w_ij / r_ij^2``, ``f_ij = 2 m_j/(m_i+m_j)``
+    (antisymmetric in ``m_i a_i``), and heats by
+    ``de_i/dt = (d/(2 n0)) sum_j f_ij q_ij (u_i - u_j)_mid . (x_j - x_i) w_ij / r_ij^2`` with the
+    mid-step velocities, so that the kinetic energy it removes is the heat it adds, exactly.
+
+    Switch (``switch=True``): each particle carries ``alpha_i`` (``State.alpha``), with
+    ``D alpha/Dt = -(alpha - alpha_min)/tau + max(-div u, 0) (alpha_max - alpha)``,
+    ``tau = h/(decay c_i)``, integrated implicitly (unconditionally stable);
+    ``alpha_ij = (alpha_i + alpha_j)/2`` and ``beta_ij = beta alpha_ij/alpha_max``. Params:
+    ``av_alpha`` (``alpha_max``, or the constant ``alpha`` without switch), ``av_beta``,
+    ``av_alpha_min``, ``av_decay``; all traced.
     """
 
     smoothing: float = 1.0
+    switch: bool = True
+
+    def _coefficients(self, ctx):
+        pr = ctx.params
+        if not self.switch:
+            return pr.av_alpha, pr.av_beta
+        a = jnp.clip(ctx.state.alpha, pr.av_alpha_min, pr.av_alpha)
+        a_ij = 0.5 * (a[:, None] + ctx.pairs.gather(a))
+        return a_ij, pr.av_beta * a_ij / pr.av_alpha
 
     def _q(self, ctx):
-        st, pr = ctx.state, ctx.params
+        st = ctx.state
         h = self.smoothing * ctx.config.l0
         uij = st.velocity[:, None, :] - ctx.pairs.gather(st.velocity)  # u_i - u_j
         xij = -ctx.pairs.rij  # x_i - x_j
@@ -238,33 +353,97 @@ class ArtificialViscosity(Effect):
         mu = h * ux / (ctx.pairs.r2 + 0.01 * h * h)
         c = ctx.sound_speed
         cbar = 0.5 * (c[:, None] + ctx.pairs.gather(c))
-        q = jnp.where(ux < 0, -pr.av_alpha * cbar * mu + pr.av_beta * mu * mu, 0.0)
-        pos = ctx.w_g > 0
-        coef = jnp.where(pos, ctx.w_g / jnp.where(pos, ctx.pairs.r2, 1.0), 0.0)
-        return q * _pair_factor(ctx) * coef, ux
+        alpha, beta = self._coefficients(ctx)
+        q = jnp.where(ux < 0, -alpha * cbar * mu + beta * mu * mu, 0.0)
+        w = ctx.w_g if ctx.w_r is None else ctx.w_r
+        pos = w > 0
+        coef = jnp.where(pos, w / jnp.where(pos, ctx.pairs.r2, 1.0), 0.0)
+        qc = q * _pair_factor(ctx) * coef
+        return qc, self._geometry(ctx)  # g: (N, K, d) symmetric normalisation times r_ij
+
+    def _geometry(self, ctx):
+        """``s_ij r_ij`` with ``s_ij = d/n0`` or, for corrected materials,
+        ``(s_i + s_j)/2`` (symmetric in ``ij``, so the pair force stays antisymmetric)."""
+        if ctx.scale is None:
+            return (ctx.config.dim / ctx.n0_w) * ctx.pairs.rij
+        s_ij = 0.5 * (ctx.scale[0] + ctx.scale[1])
+        return s_ij[..., None] * ctx.pairs.rij
 
     def acceleration(self, ctx):
-        qc, _ = self._q(ctx)
-        d = ctx.config.dim
-        return -(d / ctx.config.n0) * jnp.einsum("nk,nkd->nd", qc, ctx.pairs.rij)
+        qc, g = self._q(ctx)
+        return -jnp.einsum("nk,nkd->nd", qc, g)
 
     def heating(self, ctx):
-        qc, ux = self._q(ctx)
-        d = ctx.config.dim
-        return (d / (2 * ctx.config.n0)) * jnp.sum(qc * (-ux), -1)
+        qc, g = self._q(ctx)
+        vij = ctx.u_mid[:, None, :] - ctx.pairs.gather(ctx.u_mid)  # (u_i - u_j)_mid
+        return 0.5 * jnp.sum(qc * jnp.sum(vij * g, -1), -1)
+
+    def update_state(self, ctx, new):
+        if not self.switch:
+            return new
+        pr, dt = ctx.params, ctx.dt
+        h = self.smoothing * ctx.config.l0
+        div = ctx.config.material.divergence(ctx, new.velocity)
+        source = jnp.maximum(-div, 0.0)
+        inv_tau = pr.av_decay * ctx.sound_speed / h
+        a = ctx.state.alpha
+        a_new = (a + dt * (pr.av_alpha_min * inv_tau + source * pr.av_alpha)) / (
+            1.0 + dt * (inv_tau + source)
+        )
+        return new.replace(alpha=jnp.where(ctx.moving, a_new, a))
+
+
+@dataclasses.dataclass(frozen=True)
+class ArtificialConductivity(Effect):
+    """Price (2008) artificial conductivity: smooths the specific energy where the pressure jumps.
+
+    ``de_i/dt = sum_j f_ij (alpha_u/2) v_ij (e_j - e_i) (rhat_ij . g_ij) w_ij / r_ij^2`` with the
+    signal speed ``v_ij = sqrt(|P_i - P_j| / rhobar_ij)``, ``g_ij`` the (symmetric) gradient
+    geometry of :class:`ArtificialViscosity` and ``f_ij = 2 m_j/(m_i+m_j)``. It removes the
+    start-up energy spike ("wall heating", the pressure blip) that a sharp initial contact leaves;
+    ``v_ij`` vanishes where the pressure is continuous, so a settled contact is not smeared.
+    Conservative: ``m_i de_i/dt`` is a sum of pair-antisymmetric fluxes. ``alpha_u`` is the
+    traced ``Params.av_conductivity``.
+    """
+
+    def heating(self, ctx):
+        st, pairs = ctx.state, ctx.pairs
+        w = ctx.w_g if ctx.w_r is None else ctx.w_r
+        g = ArtificialViscosity._geometry(None, ctx)
+        pos = w > 0
+        r2 = jnp.where(pos, pairs.r2, 1.0)
+        rhat_g = jnp.sum(pairs.rij * g, -1) / jnp.sqrt(r2)
+        big_p = ctx.rho * ctx.p
+        rho_bar = 0.5 * (ctx.rho[:, None] + pairs.gather(ctx.rho))
+        dp = jnp.abs(big_p[:, None] - pairs.gather(big_p))
+        v = jnp.sqrt(jnp.where(dp > 0, dp, 1.0) / rho_bar) * (dp > 0)
+        de = pairs.gather(st.energy) - st.energy[:, None]
+        coef = jnp.where(pos, w / r2, 0.0) * _pair_factor(ctx)
+        return 0.5 * ctx.params.av_conductivity * jnp.sum(coef * v * de * rhat_g, -1)
 
 
 @dataclasses.dataclass(frozen=True)
 class HeatConduction(Effect):
-    """Fourier conduction ``rho de/dt = div(kappa grad T)`` with ``T = e/c_v``, constant kappa.
+    """Fourier conduction ``rho c_v DT/Dt = div(kappa grad T)``, ``T = e/c_v``, constant kappa.
 
-    Discretised with the MPS Laplacian: ``de_i/dt = kappa/(rho_i c_v) <lap e>_i``.
+    Discretised with the volume-weighted MPS Laplacian,
+    ``de_i/dt = kappa/(rho_i c_v) (2d/(lambda n0)) sum_j v_j (e_j - e_i) w_ij``; since
+    ``m_i de_i/dt`` is then a sum of pairwise-antisymmetric fluxes (``V_i V_j`` symmetric), the
+    heat is conserved exactly. Explicit in time: ``dt <= viscous_number l0^2 / chi_max`` with
+    ``chi = kappa/(rho c_v)``.
     """
 
     def heating(self, ctx):
         c = ctx.config
-        lap = ops.laplacian(ctx.pairs, ctx.w_l, ctx.state.energy, c.n0_laplacian, c.lam)
+        w = ctx.w_l * ctx.pairs.gather(ctx.volume)
+        lap = ops.laplacian(ctx.pairs, w, ctx.state.energy, c.n0_laplacian, c.lam)
         return ctx.params.conductivity / (ctx.rho * ctx.params.heat_capacity) * lap
+
+    def max_dt(self, config, state, params):
+        rho = jnp.min(jnp.where(state.kind == 0, state.density, jnp.inf))
+        chi = params.conductivity / (rho * params.heat_capacity)
+        tiny = jnp.finfo(state.position.dtype).tiny
+        return config.viscous_number * config.l0**2 / jnp.maximum(chi, tiny)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -338,6 +517,7 @@ def available_effects() -> dict:
             Gravity,
             Viscosity,
             ArtificialViscosity,
+            ArtificialConductivity,
             HeatConduction,
             FreeSurface,
             Walls,

@@ -6,6 +6,10 @@ With ``w_ij = w(|r_ij|)`` from :func:`mpsas_jax.kernel.weight` and ``d`` the dim
 * gradient         ``<grad phi>_i = (d/n0) sum_j (phi_j - phi_hat_i) r_ij w_ij / |r_ij|^2``,
   with ``phi_hat_i = min(phi_i, min_j phi_j)`` when stabilised (keeps pressure forces repulsive)
   and ``phi_hat_i = phi_i`` otherwise
+* symmetric grad.  ``<grad phi>^s_i = (d/n0) sum_j (phi_i + phi_j) r_ij w_ij / |r_ij|^2``: the
+  pairwise-antisymmetric (momentum-conserving) form of the pressure force; with volume factors
+  ``V_j/V0`` in ``w`` it is minus the adjoint of the divergence (Hopkins 2013's pressure-volume
+  pairing in MPS form), which makes the work term exactly energy-conserving
 * divergence       ``<div u>_i = (d/n0) sum_j (u_j - u_i) . r_ij w_ij / |r_ij|^2``
 * Laplacian        ``<lap phi>_i = (2d/(lambda n0)) sum_j (phi_j - phi_i) w_ij``
 
@@ -24,8 +28,11 @@ from .neighbors import Pairs
 
 __all__ = [
     "pair_weights",
+    "correction_matrix",
+    "central_scales",
     "number_density",
     "gradient",
+    "symmetric_gradient",
     "divergence",
     "laplacian",
 ]
@@ -49,8 +56,53 @@ def number_density(w):
     return jnp.sum(w, axis=-1)
 
 
-def gradient(pairs: Pairs, w, phi, n0, *, stabilise: bool = False):
-    """MPS gradient ``(N, d)`` of the scalar ``phi`` ``(N,)``; see the module docstring."""
+def correction_matrix(pairs: Pairs, w, n0):
+    """``B_i = [sum_j w_ij r_ij (x) r_ij / |r_ij|^2]^{-1}`` ``(N, d, d)`` (Randles & Libersky
+    1996; Khayyer & Gotoh's corrected MPS gradient).
+
+    With it the gradient ``B_i sum_j (phi_j - phi_i) r_ij w_ij/|r_ij|^2`` is exact for linear
+    fields on any arrangement with neighbours in ``d`` independent directions; on a perfect
+    lattice ``B_i = (d/n0) I`` and it reduces to the plain MPS gradient. Rows whose moment matrix
+    is (near) singular (too few neighbours) fall back to ``(d/n0) I``.
+    """
+    d = pairs.rij.shape[-1]
+    c = _w_over_r2(pairs, w)
+    mom = jnp.einsum("nk,nka,nkb->nab", c, pairs.rij, pairs.rij)
+    eye = jnp.eye(d, dtype=mom.dtype)
+    det = jnp.linalg.det(mom)
+    scale = (n0 / d) ** d
+    ok = det > 1e-3 * scale
+    inv = jnp.linalg.inv(jnp.where(ok[:, None, None], mom, eye))
+    return jnp.where(ok[:, None, None], inv, (d / n0) * eye)
+
+
+def central_scales(pairs: Pairs, B):
+    """Pair scalars ``(s_i, s_j)`` ``(N, K)`` with ``s_i = rhat_ij^T B_i rhat_ij``.
+
+    Projecting the correction matrix on the pair direction keeps every pair force central (along
+    ``r_ij``, so angular momentum is conserved and a 1D flow stays 1D) while restoring the
+    normalisation along the pair: the expanded direction of an anisotropic arrangement gets the
+    larger weight it needs.
+    """
+    pos = pairs.r2 > 0
+    rhat = pairs.rij / jnp.sqrt(jnp.where(pos, pairs.r2, 1.0))[..., None]
+    s_i = jnp.einsum("nka,nab,nkb->nk", rhat, B, rhat)
+    s_j = jnp.einsum("nka,nkab,nkb->nk", rhat, pairs.gather(B), rhat)
+    return s_i, s_j
+
+
+def _scales(scale, c, d, n0):
+    """``(c s_i, c s_j)`` for the pair coefficients ``c`` (plain MPS: ``s = d/n0``)."""
+    if scale is None:
+        return (d / n0) * c, (d / n0) * c
+    return c * scale[0], c * scale[1]
+
+
+def gradient(pairs: Pairs, w, phi, n0, *, stabilise: bool = False, scale=None):
+    """MPS gradient ``(N, d)`` of the scalar ``phi`` ``(N,)``; see the module docstring.
+
+    ``scale`` (pair scalars from :func:`central_scales`) replaces the factor ``d/n0``.
+    """
     d = pairs.rij.shape[-1]
     phi_j = pairs.gather(phi)
     if stabilise:
@@ -58,15 +110,30 @@ def gradient(pairs: Pairs, w, phi, n0, *, stabilise: bool = False):
         phi_hat = jnp.minimum(phi, jnp.min(jnp.where(w > 0, phi_j, big), axis=-1))
     else:
         phi_hat = phi
-    c = _w_over_r2(pairs, w) * (phi_j - phi_hat[:, None])
-    return (d / n0) * jnp.einsum("nk,nkd->nd", c, pairs.rij)
+    ci, _ = _scales(scale, _w_over_r2(pairs, w), d, n0)
+    return jnp.einsum("nk,nkd->nd", ci * (phi_j - phi_hat[:, None]), pairs.rij)
 
 
-def divergence(pairs: Pairs, w, u, n0):
-    """MPS divergence ``(N,)`` of the vector field ``u`` ``(N, d)``."""
+def symmetric_gradient(pairs: Pairs, w, phi, n0, scale=None):
+    """``sum_j (phi_i s_i + phi_j s_j) r_ij w_ij / |r_ij|^2`` ``(N, d)`` (``s = d/n0``
+    without ``scale``); see the module docstring.
+
+    On a perfect lattice it equals the plain gradient; unlike it, ``m_i``-weighted sums over a
+    pair cancel exactly when ``w`` carries symmetric volume factors (``V_i V_j`` form).
+    """
+    d = pairs.rij.shape[-1]
+    ci, cj = _scales(scale, _w_over_r2(pairs, w), d, n0)
+    c = ci * phi[:, None] + cj * pairs.gather(phi)
+    return jnp.einsum("nk,nkd->nd", c, pairs.rij)
+
+
+def divergence(pairs: Pairs, w, u, n0, scale=None):
+    """MPS divergence ``(N,)`` of the vector field ``u`` ``(N, d)``; with ``scale`` the factor
+    ``d/n0`` becomes the pair scalar ``s_i`` (the adjoint of :func:`symmetric_gradient`)."""
     d = pairs.rij.shape[-1]
     du = pairs.gather(u) - u[:, None, :]
-    return (d / n0) * jnp.sum(_w_over_r2(pairs, w) * jnp.sum(du * pairs.rij, -1), axis=-1)
+    ci, _ = _scales(scale, _w_over_r2(pairs, w), d, n0)
+    return jnp.sum(ci * jnp.sum(du * pairs.rij, -1), axis=-1)
 
 
 def laplacian(pairs: Pairs, w, phi, n0, lam):

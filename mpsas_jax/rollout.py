@@ -74,6 +74,8 @@ def make_chunk(config: Config, domain: Domain, steps: int):
             nbrs = search.update(state.position, nbrs)
             overflow = overflow | (nbrs.did_buffer_overflow != 0)
             new, info = step(state, nbrs.idx, params, dt)
+            # the step may shorten dt (force criterion); snap to t_end only if it did not
+            last = last & (info.dt >= dt)
             new = new.replace(time=jnp.where(last, t_end, new.time))
             state = jax.tree_util.tree_map(lambda a, b: jnp.where(running, a, b), new, state)
             state = state.replace(time=jnp.where(running, state.time, t_end))

@@ -42,6 +42,8 @@ class State:
       pressure: ``(N,)`` thermodynamic pressure ``P`` (not the MPS-AS variable ``p = P/rho``).
       energy: ``(N,)`` specific internal energy ``e`` (gas scenes; zero for liquids).
       mass: ``(N,)`` particle mass.
+      alpha: ``(N,)`` per-particle artificial-viscosity coefficient of the Morris & Monaghan
+        (1997) switch (``ArtificialViscosity(switch=True)``); unused otherwise.
       kind: ``(N,)`` int32, one of :data:`FLUID`, :data:`WALL`, :data:`DUMMY`.
       time: ``()`` simulated time.
     """
@@ -52,6 +54,7 @@ class State:
     pressure: Any
     energy: Any
     mass: Any
+    alpha: Any
     kind: Any
     time: Any
 
@@ -98,6 +101,7 @@ class Params:
         (Tanaka & Masunaga 2010), liquids only.
       av_alpha, av_beta: Monaghan (1992) artificial-viscosity coefficients.
       av_alpha_min, av_decay: Morris & Monaghan (1997) switch: floor of ``alpha`` and decay constant.
+      av_conductivity: Price (2008) artificial-conductivity coefficient ``alpha_u``.
       conductivity: heat conductivity ``kappa`` (for ``HeatConduction``).
       heat_capacity: ``c_v`` of the gas (for ``HeatConduction``; ``T = e / c_v``).
       restitution: coefficient of the collision (anti-clustering) model.
@@ -113,6 +117,7 @@ class Params:
     av_beta: Any = 2.0
     av_alpha_min: Any = 0.1
     av_decay: Any = 0.2
+    av_conductivity: Any = 1.0
     conductivity: Any = 0.0
     heat_capacity: Any = 1.0
     restitution: Any = 0.2

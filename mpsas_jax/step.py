@@ -48,10 +48,20 @@ class Context:
     fixed: Any  # (N,) bool: particle does not move
     moving: Any  # (N,) bool
     solid: Any  # (N,) float: takes part in the pressure solve
+    include: Any = None  # (N,) float neighbour factor leaving dummies out (None: all)
     rho: Any = None
     p: Any = None
     sound_speed: Any = None
+    volume: Any = None  # V_i / l0^d (volume-weighted materials)
+    n0_w: Any = None  # lattice number density of the material's own kernel
+    w_r: Any = None  # weights of the material's own (per-particle) radius, dummies excluded
+    w_v: Any = None  # w_r with the neighbour's volume factor V_j / l0^d
+    scale: Any = None  # pair scalars (s_i, s_j) of the central correction (corrected materials)
+    accelerations: dict = dataclasses.field(default_factory=dict)
+    pressure_force: Any = None  # explicit estimate of -grad P/rho (gas), for the force limit
     u_star: Any = None
+    u_new: Any = None
+    u_mid: Any = None
 
 
 @jax.tree_util.register_dataclass
@@ -81,6 +91,10 @@ def stable_dt(config: Config, state: State, params: Params):
     if config.has(Viscosity):
         nu = jnp.maximum(pr.viscosity, tiny)
         dt = jnp.minimum(dt, config.viscous_number * config.l0**2 / nu)
+    for e in config.effects:
+        bound = e.max_dt(config, st, pr)
+        if bound is not None:
+            dt = jnp.minimum(dt, bound)
     return dt
 
 
@@ -131,25 +145,42 @@ def make_step(config: Config, domain: Domain):
             fixed=fixed,
             moving=~fixed,
             solid=solid,
+            include=include,
+            n0_w=config.n0,
         )
         with jax.named_scope(type(material).__name__):
             ctx.rho = material.density(ctx)
             ctx.p = material.specific_pressure(ctx)
             ctx.sound_speed = material.signal_speed(state.replace(density=ctx.rho), params)
+            if material.volume_weighted:
+                ctx.volume = state.mass / (ctx.rho * l0**config.dim)
+                ctx.n0_w = material.n0(config.dim)
+                ctx.w_r = material.pair_weights(ctx)
+                ctx.w_v = ctx.w_r * pairs.gather(ctx.volume)
+                if getattr(material, "corrected", False):
+                    B = ops.correction_matrix(pairs, ctx.w_v, ctx.n0_w)
+                    ctx.scale = ops.central_scales(pairs, B)
 
         # Prediction.
-        accel, heat = [], []
         for e in effects:
             with jax.named_scope(type(e).__name__):
-                accel.append(e.acceleration(ctx))
-                heat.append(e.heating(ctx))
-        a = _sum(accel, state.velocity)
-        u_star = jnp.where(ctx.moving[:, None], state.velocity + dt * a, 0.0)
+                a_e = e.acceleration(ctx)
+                if a_e is not None:
+                    ctx.accelerations[e] = a_e
+        a = _sum(ctx.accelerations.values(), state.velocity)
+        if config.force_cfl:
+            # force criterion dt <= C sqrt(l0/|a|) (Monaghan 1992): a strong initial jump
+            # (LeBlanc: P ratio 1e9, rho ratio 1e3) accelerates the light gas far faster than
+            # its own sound speed says
+            a_lim = a if ctx.pressure_force is None else a + ctx.pressure_force
+            a_max = jnp.max(jnp.where(ctx.moving, jnp.sqrt(jnp.sum(a_lim**2, -1)), 0.0))
+            a_max = jax.lax.stop_gradient(a_max)
+            tiny = jnp.finfo(a_max.dtype).tiny
+            dt = jnp.minimum(dt, config.force_cfl * jnp.sqrt(l0 / jnp.maximum(a_max, tiny)))
+            ctx.dt = dt
+        u_star = jnp.where(ctx.moving[:, None], state.velocity + dt * a, state.velocity)
         ctx.u_star = u_star
-        q = _sum(heat, ctx.p)
-        p_star = (
-            ctx.p + dt * (params.gamma - 1.0) * q if any(h is not None for h in heat) else ctx.p
-        )
+        p_star = ctx.p
 
         # Pressure equation.
         with jax.named_scope("pressure_solve"):
@@ -171,7 +202,7 @@ def make_step(config: Config, domain: Domain):
                 coupling = coupling * jnp.maximum(fluid_f[:, None], pairs.gather(fluid_f))
                 solid = solid * jnp.where(fixed, jnp.sum(coupling, -1) > 0, True)
             kappa = material.kappa(ctx, p_star) * solid
-            div_u = ops.divergence(pairs, w_g, u_star, config.n0)
+            div_u = material.divergence(ctx, u_star)
             rhs = kappa * p_star - div_u / dt + _sum(sources, p_star)
             active = solid * (1.0 - dirichlet.astype(solid.dtype))
             system = PressureSystem(
@@ -181,27 +212,33 @@ def make_step(config: Config, domain: Domain):
                 system, ctx.p, tol=config.tolerance(rhs.dtype), maxiter=config.cg_maxiter
             )
 
-        # Correction and advection.
+        # Correction and advection. Fixed particles keep their (prescribed) velocity.
         with jax.named_scope("correction"):
             p_new = material.admissible(ctx, p_new * active)
-            grad_p = ops.gradient(
-                pairs, w_g, p_new, config.n0, stabilise=material.stabilised_gradient
-            )
-            u_new = jnp.where(ctx.moving[:, None], u_star - dt * grad_p, 0.0)
+            u_new = material.correct(ctx, u_star, p_new)
+            u_new = jnp.where(ctx.moving[:, None], u_new, state.velocity)
         for e in effects:
             with jax.named_scope(type(e).__name__):
                 u_new = e.after_correction(ctx, u_new)
-        x_new = domain.wrap(state.position + dt * u_new)
-        rho_new = material.update_density(ctx, u_new)
-        pressure, energy = material.finish(ctx, p_new, rho_new)
+        ctx.u_new = u_new
+        ctx.u_mid = 0.5 * (state.velocity + u_new)
+        heat = []
+        for e in effects:
+            with jax.named_scope(type(e).__name__):
+                heat.append(e.heating(ctx))
+        with jax.named_scope(type(material).__name__):
+            rho_new, pressure, energy = material.finish(ctx, p_new, u_new, _sum(heat, ctx.p))
         new = state.replace(
-            position=x_new,
+            position=domain.wrap(state.position + dt * u_new),
             velocity=u_new,
             density=rho_new,
             pressure=pressure,
             energy=energy,
             time=state.time + dt,
         )
+        for e in effects:
+            with jax.named_scope(type(e).__name__):
+                new = e.update_state(ctx, new)
         return new, StepInfo(dt=dt, cg_residual=residual)
 
     return step

@@ -39,8 +39,11 @@ def shock_tube_errors(state, scene, t=None) -> dict:
     """L1 errors (mean over fluid particles) and wave diagnostics of a shock-tube state."""
     prob = scene.reference
     t = float(np.asarray(state.time)) if t is None else float(t)
-    fluid = np.asarray(state.kind) == FLUID
-    x = scene.physical_position(state.position)[fluid, 0]
+    x_all = scene.physical_position(state.position)[:, 0]
+    lo, hi = prob.x_range
+    # inflow gas still upstream of the tube is not part of the problem's domain
+    fluid = (np.asarray(state.kind) == FLUID) & (x_all >= lo) & (x_all <= hi)
+    x = x_all[fluid]
     rho = np.asarray(state.density)[fluid]
     u = np.asarray(state.velocity)[fluid, 0]
     p = np.asarray(state.pressure)[fluid]
@@ -52,6 +55,22 @@ def shock_tube_errors(state, scene, t=None) -> dict:
         "l1_pressure": float(np.mean(np.abs(p - pe))),
         "exact_waves": {k: float(v) for k, v in waves.items()},
     }
+    if "contact" in waves:
+        # the contact: the particle boundary between the two initial sides (exact in a
+        # Lagrangian method), taken as the mean of the last left and first right particle
+        x0_all = scene.physical_position(scene.state.position)[:, 0]
+        left_side = (x0_all < prob.x0)[fluid]
+        if left_side.any() and (~left_side).any():
+            xc = 0.5 * (np.max(x[left_side]) + np.min(x[~left_side]))
+            out["contact_measured"] = float(xc)
+            out["contact_error"] = float(xc - waves["contact"])
+    if "right_shock" in waves and "contact" in waves:
+        # overshoot behind the right shock: max rho between contact and shock over rho*_R
+        rho_star_r = float(sample(prob, np.array([waves["right_shock"] - 1e-9]), t)[0][0])
+        l0 = scene.config.l0
+        band = (x > waves["contact"] + 3 * l0) & (x < waves["right_shock"] + 3 * l0)
+        if band.any():
+            out["overshoot"] = float(np.max(rho[band]) / rho_star_r - 1.0)
     for side in ("right_shock", "left_shock"):
         if side in waves:
             xs = waves[side]

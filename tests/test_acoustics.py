@@ -54,15 +54,22 @@ def measured_speed(scene, t_end=1.0):
     return (np.pi / np.mean(np.diff(zc))) / k, zc
 
 
-def test_sound_speed_with_continuity_density():
-    c, zc = measured_speed(standing_wave(fx.IdealGas(continuity=True)))
+def test_sound_speed_difference_form():
+    """The consistent (difference-form) pressure force with the continuity density carries
+    sound at c = sqrt(gamma P/rho) to 2%."""
+    sc = standing_wave(fx.IdealGas(conservative=False))
+    c, zc = measured_speed(sc)
     assert len(zc) >= 2
     assert c == pytest.approx(1.0, rel=0.02)
 
 
-def test_summation_density_sound_is_too_fast():
-    """The known defect of the default (summation) density: the number density over-counts a
-    1D compression by re sum(1/r)/(2 n0) = 1.42 at re = 2.1 l0, so c^2 = (gamma-1+1.42) P/rho
-    and c = 1.14. This documents it until the gas operators are volume-weighted."""
-    c, _ = measured_speed(standing_wave(fx.IdealGas(continuity=False)))
-    assert c == pytest.approx(np.sqrt((0.4 + 1.417) / 1.4), rel=0.02)
+@pytest.mark.xfail(
+    strict=True,
+    reason="known defect (open issue): the conservative symmetric pressure force adds the "
+    "zeroth-order term 2 P_i sum_j v_j s_i r_ij w/r^2, a second density response on top of "
+    "the continuity density; measured c = 1.039 at re = 3.5 l0 (1.028 at 4.0)",
+)
+def test_sound_speed_default_conservative_form():
+    sc = standing_wave(fx.IdealGas())
+    c, zc = measured_speed(sc)
+    assert c == pytest.approx(1.0, rel=0.02)

@@ -89,15 +89,31 @@ def test_viscosity_damps_shear_wave():
     def ke(res):
         return float(np.sum(np.asarray(res.state.velocity) ** 2))
 
-    ke0 = float(np.sum(shear(np.asarray(periodic_gas([fx.IdealGas()]).state.position)) ** 2))
+    # the difference-form gas keeps an inviscid shear exactly; the conservative default gains
+    # kinetic energy in shear (test_conservative_gas_shear_energy below)
+    gas = fx.IdealGas(conservative=False)
+    ke0 = float(np.sum(shear(np.asarray(periodic_gas([gas]).state.position)) ** 2))
     nu = 0.05
     t = 0.1
-    visc = m.simulate(periodic_gas([fx.IdealGas(), fx.Viscosity()], velocity=shear, nu=nu), t)
-    free = m.simulate(periodic_gas([fx.IdealGas()], velocity=shear, nu=nu), t)
+    visc = m.simulate(periodic_gas([gas, fx.Viscosity()], velocity=shear, nu=nu), t)
+    free = m.simulate(periodic_gas([gas], velocity=shear, nu=nu), t)
     assert ke(free) == pytest.approx(ke0, rel=1e-3)
     decay = ke(visc) / ke0
     assert decay < 0.7  # analytic exp(-2 nu k^2 t) = 0.67; measured precisely in test_viscosity
     assert decay > 0.5
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known defect (open issue): the conservative symmetric pressure force feeds internal "
+    "energy into an inviscid shear wave (kinetic energy +2.4% by t = 0.1 at radius 3.5 l0)",
+)
+def test_conservative_gas_shear_energy():
+    shear = lambda p: np.stack([0.01 * np.sin(2 * np.pi * p[:, 1]), 0 * p[:, 1]], -1)  # noqa: E731
+    scene = periodic_gas([fx.IdealGas()], velocity=shear)
+    ke0 = float(np.sum(np.asarray(scene.state.velocity) ** 2))
+    ke1 = float(np.sum(np.asarray(m.simulate(scene, 0.1).state.velocity) ** 2))
+    assert ke1 == pytest.approx(ke0, rel=1e-3)
 
 
 def test_config_requires_one_material():

@@ -8,7 +8,7 @@ import mpsas_jax as m
 def test_state_and_params_are_pytrees():
     scene = m.scenes.shock_tube(resolution=20)
     leaves = jax.tree_util.tree_leaves(scene.state)
-    assert len(leaves) == 8
+    assert len(leaves) == 9
     doubled = jax.tree_util.tree_map(lambda x: 2 * x, scene.params)
     assert isinstance(doubled, m.Params)
     assert float(doubled.av_alpha) == 2 * float(scene.params.av_alpha)

@@ -71,10 +71,14 @@ class Scene:
         return np.asarray(position) - np.asarray(self.origin)
 
 
-def make_state(position, velocity, density, pressure, energy, mass, kind) -> State:
+def make_state(position, velocity, density, pressure, energy, mass, kind, alpha=1.0) -> State:
     """Assemble a host ``State`` of float64 NumPy arrays (``simulate`` casts it to the run's
-    dtype, so a scene is built once and runs in float32 or float64)."""
+    dtype, so a scene is built once and runs in float32 or float64).
+
+    ``alpha`` is the initial artificial-viscosity coefficient of the switch (scalar or ``(N,)``;
+    1 = full dissipation until the switch has seen the flow)."""
     f = np.float64
+    n = np.asarray(position).shape[0]
     return State(
         position=np.asarray(position, f),
         velocity=np.asarray(velocity, f),
@@ -82,6 +86,7 @@ def make_state(position, velocity, density, pressure, energy, mass, kind) -> Sta
         pressure=np.asarray(pressure, f),
         energy=np.asarray(energy, f),
         mass=np.asarray(mass, f),
+        alpha=np.broadcast_to(np.asarray(alpha, f), (n,)).copy(),
         kind=np.asarray(kind, np.int32),
         time=np.asarray(0.0, f),
     )

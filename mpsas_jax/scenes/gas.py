@@ -20,7 +20,7 @@ def shock_tube(
     gamma: float = 1.4,
     x0: float = 0.5,
     x_range=(0.0, 1.0),
-    resolution: int = 200,
+    resolution: int = 100,
     rows: int = 12,
     wall_layers: int = 4,
     t_end: float | None = None,
@@ -31,8 +31,12 @@ def shock_tube(
 
     Particles sit on a square lattice of spacing ``l0 = (x_max - x_min)/resolution`` with equal
     spacing on both sides and per-particle mass ``m = rho l0^2`` (METHOD.md section 4, option i);
-    the density is mass-weighted. The strip is ``rows`` particles high and periodic across. Each
-    end is closed by ``wall_layers`` layers of fixed gas particles holding the initial state.
+    the density follows the particles (continuity). The strip is ``rows`` particles high and
+    periodic across. Each end is a block of ``wall_layers`` layers of frozen gas particles
+    holding that side's initial state and moving at its velocity: a closed wall when the side is
+    at rest, a piston that sends no wave otherwise (so ``left``/``right`` with nonzero
+    velocities, e.g. Einfeldt 123 or Toro's test 5, are the infinite-tube problem until a wave
+    reaches an end).
 
     Args:
       left, right: ``(rho, u, p)`` either side of the diaphragm.
@@ -62,8 +66,12 @@ def shock_tube(
         raise ValueError(f"t_end must be > 0, got {prob.t_end}")
     x_min, x_max = prob.x_range
     l0 = (x_max - x_min) / resolution
-    n_tot = resolution + 2 * wall_layers
-    i = np.arange(n_tot) - wall_layers
+    # Inflow: gas moving into the tube must already be there (upstream of x_min / x_max), so
+    # that at t_end the particles still cover [x_min, x_max] with the infinite-tube solution.
+    ext_l = int(np.ceil(max(prob.left[1], 0.0) * prob.t_end / l0))
+    ext_r = int(np.ceil(max(-prob.right[1], 0.0) * prob.t_end / l0))
+    n_gas = resolution + ext_l + ext_r
+    i = np.arange(n_gas + 2 * wall_layers) - wall_layers - ext_l
     xs = x_min + (i + 0.5) * l0
     ys = (np.arange(rows) + 0.5) * l0
     X, Y = np.meshgrid(xs, ys, indexing="ij")
@@ -73,21 +81,30 @@ def shock_tube(
     rho = np.where(on_left, prob.left[0], prob.right[0])
     u = np.where(on_left, prob.left[1], prob.right[1])
     p = np.where(on_left, prob.left[2], prob.right[2])
-    kind = np.where((ii < 0) | (ii >= resolution), WALL, FLUID).astype(np.int32)
-    vel = np.stack([np.where(kind == FLUID, u, 0.0), np.zeros_like(u)], -1)
+    kind = np.where((ii < -ext_l) | (ii >= resolution + ext_r), WALL, FLUID).astype(np.int32)
+    vel = np.stack([u, np.zeros_like(u)], -1)
     energy = p / ((gamma - 1) * rho)
     mass = rho * l0**2
 
+    # The end blocks move with their side's velocity (a piston moving with the far-field gas
+    # sends no wave), so the box must hold where they will be at t_end.
+    travel_l = max(-prob.left[1] * prob.t_end, 0.0)
+    travel_r = max(prob.right[1] * prob.t_end, 0.0)
     margin = 2.0 * l0
-    origin = (margin - (x_min - wall_layers * l0), 0.0)
+    origin = (margin + travel_l - (x_min - (wall_layers + ext_l) * l0), 0.0)
     pos = pos + np.asarray(origin)
-    box = ((x_max - x_min) + 2 * wall_layers * l0 + 2 * margin, rows * l0)
+    box = (
+        (n_gas + 2 * wall_layers) * l0 + 2 * margin + travel_l + travel_r,
+        rows * l0,
+    )
     domain = Domain(box=box, periodic=(False, True))
 
-    effects = [fx.IdealGas(), fx.ArtificialViscosity(), fx.Walls()]
+    effects = [fx.IdealGas(), fx.ArtificialViscosity(), fx.ArtificialConductivity(), fx.Walls()]
     if heat_conduction:
         effects.append(fx.HeatConduction())
-    config = Config(dim=2, l0=l0, effects=tuple(effects), cfl=0.25, dt_max=1.0)
+    config = Config(
+        dim=2, l0=l0, effects=tuple(effects), cfl=0.25, dt_max=1.0
+    )
     params = Params(gravity=(0.0, 0.0), gamma=float(gamma)).astype(np.float64)
     state = make_state(pos, vel, rho, p, energy, mass, kind)
     return Scene(

@@ -1,0 +1,85 @@
+"""Shock tubes against the exact Riemann solution (issue: compressible flow).
+
+Float64 (conftest). The default Sod run is the accuracy test; the hard cases check
+stability, positivity, conservation and CG convergence at a modest resolution.
+"""
+
+import numpy as np
+import pytest
+
+import mpsas_jax as m
+from mpsas_jax import riemann
+from mpsas_jax.validation import shock_tube_errors
+
+
+def _total_energy(state):
+    f = np.asarray(state.kind) == m.FLUID
+    mass = np.asarray(state.mass)[f]
+    v = np.asarray(state.velocity)[f]
+    return float(np.sum(mass * (0.5 * np.sum(v * v, -1) + np.asarray(state.energy)[f])))
+
+
+@pytest.fixture(scope="module")
+def sod():
+    scene = m.scenes.shock_tube()
+    return scene, m.simulate(scene, 0.2)
+
+
+def test_sod_accuracy(sod):
+    scene, result = sod
+    err = shock_tube_errors(result.state, scene)
+    l0 = scene.config.l0
+    print({k: v for k, v in err.items() if k != "exact_waves"})
+    assert err["l1_density"] <= 0.02
+    assert abs(err["right_shock_measured"] - 0.8504) <= 2 * l0
+    assert abs(err["contact_error"]) <= 3 * l0
+    assert err["overshoot"] <= 0.10
+    assert result.stats["cg_residual_max"] < 10 * scene.config.tolerance(np.float64)
+
+
+def test_sod_conserves_mass_and_energy(sod):
+    scene, result = sod
+    # particle masses never change: mass is conserved exactly
+    assert np.array_equal(np.asarray(result.state.mass), np.asarray(scene.state.mass))
+    e0, e1 = _total_energy(scene.state), _total_energy(result.state)
+    assert abs(e1 / e0 - 1) < 1e-3
+
+
+HARD = {
+    # name: (closed domain, check shock position of this side within 5%)
+    "toro3_blast_left": (True, "right_shock"),
+    "toro4_blast_right": (True, "left_shock"),
+    "einfeldt_123": (False, None),
+    "toro5_shock_collision": (False, None),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(HARD))
+def test_hard_case_stays_stable(name):
+    prob, _, _ = riemann.standard_problems()[name]
+    scene = m.scenes.shock_tube(
+        left=prob.left,
+        right=prob.right,
+        gamma=prob.gamma,
+        x0=prob.x0,
+        x_range=prob.x_range,
+        t_end=prob.t_end,
+        resolution=50,
+    )
+    result = m.simulate(scene, prob.t_end)
+    st = result.state
+    f = np.asarray(st.kind) == m.FLUID
+    for field in ("position", "velocity", "density", "pressure", "energy"):
+        assert np.all(np.isfinite(np.asarray(getattr(st, field))))
+    assert np.min(np.asarray(st.density)[f]) > 0
+    assert np.min(np.asarray(st.pressure)[f]) > 0
+    assert np.array_equal(np.asarray(st.mass), np.asarray(scene.state.mass))
+    assert result.stats["cg_residual_max"] < 10 * scene.config.tolerance(np.float64)
+    closed, side = HARD[name]
+    if closed:
+        assert abs(_total_energy(st) / _total_energy(scene.state) - 1) < 0.01
+    if side:
+        err = shock_tube_errors(st, scene)
+        travel = abs(err["exact_waves"][side] - prob.x0)
+        assert abs(err[f"{side}_error"]) <= 0.05 * travel
