@@ -102,9 +102,7 @@ def shock_tube(
     effects = [fx.IdealGas(), fx.ArtificialViscosity(), fx.ArtificialConductivity(), fx.Walls()]
     if heat_conduction:
         effects.append(fx.HeatConduction())
-    config = Config(
-        dim=2, l0=l0, effects=tuple(effects), cfl=0.25, dt_max=1.0
-    )
+    config = Config(dim=2, l0=l0, effects=tuple(effects), cfl=0.25, dt_max=1.0)
     params = Params(gravity=(0.0, 0.0), gamma=float(gamma)).astype(np.float64)
     state = make_state(pos, vel, rho, p, energy, mass, kind)
     return Scene(
