@@ -28,8 +28,8 @@ import dataclasses
 import jax.numpy as jnp
 
 from . import operators as ops
-from .kernel import weight
-from .state import DUMMY
+from .kernel import lattice_constants, weight
+from .state import DUMMY, FLUID
 
 __all__ = [
     "Effect",
@@ -82,8 +82,8 @@ class Material(Effect):
     stabilised_gradient: bool = False
     #: operators carry the per-particle volume factor ``V_j / l0^d`` (``ctx.w_v``)
     volume_weighted: bool = False
-    #: per-particle kernel radius (None: the fixed ``Config.re_density``)
-    radius = None
+    #: gradient and divergence corrected by the moment matrix (``ctx.scale``)
+    corrected: bool = False
     #: largest kernel radius the material may use, in ``l0`` (enters the neighbour cutoff)
     cutoff_radius: float = 0.0
 
@@ -162,8 +162,6 @@ class IdealGas(Material):
 
     def n0(self, dim) -> float:
         """Lattice number density of the gas's kernel (normalises the uncorrected operators)."""
-        from .kernel import lattice_constants
-
         return lattice_constants(dim, self.radius)[0]
 
     def pair_weights(self, ctx):
@@ -304,6 +302,20 @@ class Viscosity(Effect):
         lap = ops.laplacian(ctx.pairs, ctx.w_l, ctx.state.velocity, c.n0_laplacian, c.lam)
         return ctx.params.viscosity * lap
 
+    def max_dt(self, config, state, params):
+        """Explicit diffusion limit ``dt <= viscous_number l0^2 / nu``."""
+        nu = jnp.maximum(params.viscosity, jnp.finfo(state.position.dtype).tiny)
+        return config.viscous_number * config.l0**2 / nu
+
+
+def _pair_geometry(ctx):
+    """``s_ij r_ij`` ``(N, K, d)`` with ``s_ij = d/n0`` or, for corrected materials,
+    ``(s_i + s_j)/2`` (symmetric in ``ij``, so pair forces and fluxes stay antisymmetric)."""
+    if ctx.scale is None:
+        return (ctx.config.dim / ctx.n0_w) * ctx.pairs.rij
+    s_ij = 0.5 * (ctx.scale[0] + ctx.scale[1])
+    return s_ij[..., None] * ctx.pairs.rij
+
 
 def _pair_factor(ctx):
     """``2 m_j/(m_i+m_j)``: makes pairwise terms momentum-conserving for unequal masses."""
@@ -359,15 +371,7 @@ class ArtificialViscosity(Effect):
         pos = w > 0
         coef = jnp.where(pos, w / jnp.where(pos, ctx.pairs.r2, 1.0), 0.0)
         qc = q * _pair_factor(ctx) * coef
-        return qc, self._geometry(ctx)  # g: (N, K, d) symmetric normalisation times r_ij
-
-    def _geometry(self, ctx):
-        """``s_ij r_ij`` with ``s_ij = d/n0`` or, for corrected materials,
-        ``(s_i + s_j)/2`` (symmetric in ``ij``, so the pair force stays antisymmetric)."""
-        if ctx.scale is None:
-            return (ctx.config.dim / ctx.n0_w) * ctx.pairs.rij
-        s_ij = 0.5 * (ctx.scale[0] + ctx.scale[1])
-        return s_ij[..., None] * ctx.pairs.rij
+        return qc, _pair_geometry(ctx)
 
     def acceleration(self, ctx):
         qc, g = self._q(ctx)
@@ -409,7 +413,7 @@ class ArtificialConductivity(Effect):
     def heating(self, ctx):
         st, pairs = ctx.state, ctx.pairs
         w = ctx.w_g if ctx.w_r is None else ctx.w_r
-        g = ArtificialViscosity._geometry(None, ctx)
+        g = _pair_geometry(ctx)
         pos = w > 0
         r2 = jnp.where(pos, pairs.r2, 1.0)
         rhat_g = jnp.sum(pairs.rij * g, -1) / jnp.sqrt(r2)
@@ -440,7 +444,7 @@ class HeatConduction(Effect):
         return ctx.params.conductivity / (ctx.rho * ctx.params.heat_capacity) * lap
 
     def max_dt(self, config, state, params):
-        rho = jnp.min(jnp.where(state.kind == 0, state.density, jnp.inf))
+        rho = jnp.min(jnp.where(state.kind == FLUID, state.density, jnp.inf))
         chi = params.conductivity / (rho * params.heat_capacity)
         tiny = jnp.finfo(state.position.dtype).tiny
         return config.viscous_number * config.l0**2 / jnp.maximum(chi, tiny)
@@ -458,8 +462,6 @@ class FreeSurface(Effect):
     count_ratio: float = 0.85
 
     def dirichlet(self, ctx):
-        from .kernel import lattice_constants
-
         c = ctx.config
         n_count0 = lattice_constants(c.dim, c.re_density)[2]
         count = jnp.sum(ctx.w_n > 0, axis=-1)

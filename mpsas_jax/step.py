@@ -3,12 +3,16 @@
 The step follows Arai & Koshizuka's MPS-AS split (``../shared/METHOD.md`` section 2):
 
 1. pair table and kernel weights at ``x^n`` (each radius once, shared by every operator);
-2. material density ``rho`` and pressure variable ``p = P/rho``;
-3. prediction ``u* = u^n + dt * sum(effect.acceleration)`` and ``p* = p + dt (gamma-1) q``;
+2. material density ``rho``, pressure variable ``p = P/rho`` (and, for a volume-weighted material,
+   the volume factors, its own kernel weights and the central correction scales);
+3. prediction ``u* = u^n + dt * sum(effect.acceleration)``, ``p* = p^n``; the force criterion
+   ``dt <= force_cfl sqrt(l0/|a|)`` may shorten the step here;
 4. pressure equation ``(lap - kappa) p^{n+1} = div u*/dt - kappa p* + sources`` (matrix-free CG,
    Dirichlet rows from ``effect.dirichlet``);
-5. correction ``u^{n+1} = u* - dt grad p^{n+1}``, then ``effect.after_correction``;
-6. ``x^{n+1} = x^n + dt u^{n+1}``.
+5. correction ``material.correct`` (``u* - dt grad p^{n+1}``; the gas applies its conservative
+   pressure force instead), then ``effect.after_correction``;
+6. ``effect.heating`` with the mid-step velocity, ``material.finish`` (density, pressure,
+   energy), ``x^{n+1} = x^n + dt u^{n+1}``, then ``effect.update_state``.
 
 Each effect's contribution is wrapped in ``jax.named_scope(<EffectName>)`` so profiles and
 lowered HLO are readable; an effect not in ``Config.effects`` is never traced.
@@ -24,7 +28,7 @@ import jax.numpy as jnp
 
 from . import operators as ops
 from .config import Config
-from .effects import Viscosity, Walls
+from .effects import Walls
 from .neighbors import Domain, Pairs, build_pairs
 from .pressure import PressureSystem, solve
 from .state import DUMMY, FLUID, Params, State
@@ -74,7 +78,8 @@ class StepInfo:
 
 
 def stable_dt(config: Config, state: State, params: Params):
-    """Step limit: ``min(cfl l0 / max(|u| + c), viscous_number l0^2 / nu, dt_max)``.
+    """Step limit: ``min(cfl l0 / max(|u| + c), dt_max)`` and every effect's ``max_dt`` (the
+    explicit-diffusion limits ``viscous_number l0^2 / nu`` and ``/ chi``).
 
     ``c`` is the material's explicit signal speed (the full ``sqrt(gamma P/rho)`` for a gas, so
     that ``c dt/l0 <= cfl`` as recommended for shocks; 0 for a liquid, whose acoustics are
@@ -88,9 +93,6 @@ def stable_dt(config: Config, state: State, params: Params):
     speed = jnp.max(jnp.where(st.kind == FLUID, speed, 0.0))
     tiny = jnp.finfo(st.position.dtype).tiny
     dt = jnp.minimum(config.cfl * config.l0 / jnp.maximum(speed, tiny), config.dt_max)
-    if config.has(Viscosity):
-        nu = jnp.maximum(pr.viscosity, tiny)
-        dt = jnp.minimum(dt, config.viscous_number * config.l0**2 / nu)
     for e in config.effects:
         bound = e.max_dt(config, st, pr)
         if bound is not None:
@@ -157,7 +159,7 @@ def make_step(config: Config, domain: Domain):
                 ctx.n0_w = material.n0(config.dim)
                 ctx.w_r = material.pair_weights(ctx)
                 ctx.w_v = ctx.w_r * pairs.gather(ctx.volume)
-                if getattr(material, "corrected", False):
+                if material.corrected:
                     B = ops.correction_matrix(pairs, ctx.w_v, ctx.n0_w)
                     ctx.scale = ops.central_scales(pairs, B)
 
