@@ -1,0 +1,216 @@
+"""Shock-tube study: Sod convergence, the hard Riemann problems, and the acoustic sound speed.
+
+Produces every shock-tube figure quoted in the README's status section:
+
+* Sod at 50/100/200 particles along the tube: L1 errors of rho, u, P against the exact solution,
+  shock/contact position errors, overshoot, energy drift, the fitted order of L1(rho) in l0,
+  wall time (compile excluded: a warm-up run of the same shape precedes the timed one);
+* Toro 3, Toro 4, Einfeldt 123, Toro 5 and LeBlanc at 50 particles: finiteness, minimum density
+  and pressure, energy drift, worst CG residual, shock position error (or the error raised);
+* the standing acoustic wave of ``tests/test_acoustics.py``: measured c / exact c for the
+  conservative pressure force at kernel radii 3.5 and 4.0 l0 and for the difference form.
+
+Writes ``experiments/shock_tubes.json``, ``shock_tubes.png`` (convergence and the hard cases)
+and ``shock_tubes_sod.png`` (Sod at 100 particles against the exact solution). Runs in about five
+minutes on a 2-core CPU (float64)::
+
+    python experiments/shock_tubes.py [--quick]
+
+``--quick`` runs Sod at 50/100 only and skips LeBlanc.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+import mpsas_jax as m  # noqa: E402
+from mpsas_jax import effects as fx  # noqa: E402
+from mpsas_jax import plot, riemann  # noqa: E402
+from mpsas_jax.validation import shock_tube_errors  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent / "tests"))
+
+
+def total_energy(state):
+    f = np.asarray(state.kind) == m.FLUID
+    v = np.asarray(state.velocity)[f]
+    e = np.asarray(state.energy)[f]
+    return float(np.sum(np.asarray(state.mass)[f] * (0.5 * np.sum(v * v, -1) + e)))
+
+
+def run_timed(scene, t_end):
+    m.simulate(scene, t_end)  # compile (and cache) this shape
+    t0 = time.perf_counter()
+    result = m.simulate(scene, t_end)
+    return result, time.perf_counter() - t0
+
+
+def sod_study(resolutions):
+    rows, states = [], {}
+    for res in resolutions:
+        scene = m.scenes.shock_tube(resolution=res)
+        result, wall = run_timed(scene, 0.2)
+        err = shock_tube_errors(result.state, scene)
+        st = result.state
+        vy = np.abs(np.asarray(st.velocity)[np.asarray(st.kind) == m.FLUID, 1]).max()
+        rows.append(
+            dict(
+                resolution=res,
+                l0=scene.config.l0,
+                particles=scene.num_particles,
+                steps=result.stats["steps"],
+                wall_s=wall,
+                l1_density=err["l1_density"],
+                l1_velocity=err["l1_velocity"],
+                l1_pressure=err["l1_pressure"],
+                shock_error=err["right_shock_error"],
+                contact_error=err["contact_error"],
+                overshoot=err["overshoot"],
+                energy_drift=total_energy(st) / total_energy(scene.state) - 1,
+                max_transverse_velocity=float(vy),
+                cg_residual_max=result.stats["cg_residual_max"],
+            )
+        )
+        states[res] = (scene, st)
+        print(f"sod {res}: {rows[-1]}", flush=True)
+    l0 = np.array([r["l0"] for r in rows])
+    l1 = np.array([r["l1_density"] for r in rows])
+    order = float(np.polyfit(np.log(l0), np.log(l1), 1)[0]) if len(rows) > 1 else None
+    return rows, order, states
+
+
+def hard_cases(names, resolution=50):
+    probs = riemann.standard_problems()
+    out = {}
+    for name in names:
+        prob, _, _ = probs[name]
+        scene = m.scenes.shock_tube(
+            left=prob.left,
+            right=prob.right,
+            gamma=prob.gamma,
+            x0=prob.x0,
+            x_range=prob.x_range,
+            t_end=prob.t_end,
+            resolution=resolution,
+        )
+        t0 = time.perf_counter()
+        try:
+            result = m.simulate(scene, prob.t_end)
+        except m.SimulationError as exc:
+            out[name] = dict(ok=False, error=str(exc).splitlines()[0])
+            print(f"{name}: FAILED {out[name]['error']}", flush=True)
+            continue
+        st = result.state
+        f = np.asarray(st.kind) == m.FLUID
+        err = shock_tube_errors(st, scene)
+        rec = dict(
+            ok=True,
+            wall_s_with_compile=time.perf_counter() - t0,
+            steps=result.stats["steps"],
+            finite=all(
+                bool(np.all(np.isfinite(np.asarray(getattr(st, k)))))
+                for k in ("position", "velocity", "density", "pressure", "energy")
+            ),
+            min_density=float(np.asarray(st.density)[f].min()),
+            min_pressure=float(np.asarray(st.pressure)[f].min()),
+            energy_drift=total_energy(st) / total_energy(scene.state) - 1,
+            closed=bool(prob.left[1] == 0 and prob.right[1] == 0),
+            cg_residual_max=result.stats["cg_residual_max"],
+            l1_density=err["l1_density"],
+        )
+        for side in ("right_shock", "left_shock"):
+            if f"{side}_error" in err:
+                rec[f"{side}_error"] = err[f"{side}_error"]
+                rec[f"{side}_travel"] = abs(err["exact_waves"][side] - prob.x0)
+        out[name] = rec
+        print(f"{name}: {rec}", flush=True)
+    return out
+
+
+def acoustic_speeds():
+    from test_acoustics import measured_speed, standing_wave
+
+    out = {}
+    for label, gas in [
+        ("conservative_re3.5", fx.IdealGas()),
+        ("conservative_re4.0", fx.IdealGas(radius=4.0)),
+        ("difference_form_re3.5", fx.IdealGas(conservative=False)),
+    ]:
+        c, _ = measured_speed(standing_wave(gas))
+        out[label] = c
+        print(f"acoustic {label}: c/c_exact = {c:.4f}", flush=True)
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args()
+    resolutions = [50, 100] if args.quick else [50, 100, 200]
+    hard = ["toro3_blast_left", "toro4_blast_right", "einfeldt_123", "toro5_shock_collision"]
+    if not args.quick:
+        hard.append("leblanc")
+
+    sod, order, states = sod_study(resolutions)
+    cases = hard_cases(hard)
+    acoustic = acoustic_speeds()
+    record = dict(
+        machine=dict(
+            cpu=platform.processor() or platform.machine(),
+            devices=[str(d) for d in jax.devices()],
+            jax=jax.__version__,
+            dtype="float64",
+        ),
+        sod=sod,
+        sod_l1_density_order=order,
+        hard_cases=cases,
+        acoustic_speed_ratio=acoustic,
+    )
+    (HERE / "shock_tubes.json").write_text(json.dumps(record, indent=2))
+
+    fig, (ax, ax_t) = plt.subplots(1, 2, figsize=(13, 4.2), width_ratios=(1, 2))
+    l0 = [r["l0"] for r in sod]
+    ax.loglog(l0, [r["l1_density"] for r in sod], "o-", label="L1(rho)")
+    ax.loglog(l0, [r["l1_velocity"] for r in sod], "s-", label="L1(u)")
+    ax.loglog(l0, [r["l1_pressure"] for r in sod], "^-", label="L1(P)")
+    ax.set_xlabel("l0")
+    ax.set_title(f"Sod at t = 0.2: fitted order of L1(rho) = {order:.2f}")
+    ax.legend(fontsize=8)
+    lines = []
+    for k, v in cases.items():
+        if not v["ok"]:
+            lines.append(f"{k}: FAILED {v['error'][:90]}")
+            continue
+        shock = v.get("right_shock_error", v.get("left_shock_error"))
+        shock_txt = f"shock err {shock:+.4f}, " if shock is not None else ""
+        lines.append(
+            f"{k}: {shock_txt}energy drift {v['energy_drift']:+.1e}, min rho {v['min_density']:.3g}"
+        )
+    lines += [f"acoustic c/c_exact, {k}: {v:.4f}" for k, v in acoustic.items()]
+    ax_t.axis("off")
+    ax_t.text(0.0, 1.0, "\n".join(lines), va="top", family="monospace", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(HERE / "shock_tubes.png", dpi=100)
+    scene, st = states[100]
+    plot.profiles(st, scene.reference, scene=scene).savefig(HERE / "shock_tubes_sod.png", dpi=90)
+    print("wrote", HERE / "shock_tubes.json", HERE / "shock_tubes.png")
+
+
+if __name__ == "__main__":
+    main()
