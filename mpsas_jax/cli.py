@@ -1,6 +1,6 @@
 """Command line: ``mpsas list`` and ``mpsas run SCENE [--set NAME=VALUE ...] [--t-end T] [--out DIR]``.
 
-``run`` writes ``DIR/final.npz`` (position, velocity, density, pressure, kind),
+``run`` writes ``DIR/final.npz`` (position, velocity, density, pressure, energy, kind),
 ``DIR/summary.json`` (scene, params, steps, wall time, errors against the reference where the
 scene has one) and PNG pictures. A bad scene, parameter or option exits with status 2 and a
 one-line message listing the valid names.
@@ -171,6 +171,7 @@ def _run(args) -> int:
         velocity=np.asarray(st.velocity),
         density=np.asarray(st.density),
         pressure=np.asarray(st.pressure),
+        energy=np.asarray(st.energy),
         kind=np.asarray(st.kind),
     )
     summary = _summary(scene, result, out)

@@ -13,7 +13,8 @@ __all__ = ["write_vtu", "write_vtu_series"]
 def write_vtu(frame, path, *, scene=None) -> Path:
     """Write one frame as an unstructured grid of vertex cells.
 
-    Point data: ``velocity`` (3 components), ``density``, ``pressure``, ``kind``. Positions are
+    Point data: ``velocity`` (3 components), ``density``, ``pressure``, ``energy`` (specific
+    internal energy; 0 for liquids), ``kind``. Positions are
     in the scene's own coordinates when ``scene`` is given; 2D points get ``z = 0``.
     """
     try:
@@ -35,6 +36,7 @@ def write_vtu(frame, path, *, scene=None) -> Path:
             "velocity": vel,
             "density": np.asarray(frame.density, np.float64),
             "pressure": np.asarray(frame.pressure, np.float64),
+            "energy": np.asarray(frame.energy, np.float64),
             "kind": np.asarray(frame.kind, np.int32),
         },
     )

@@ -54,6 +54,7 @@ class Frame:
     velocity: np.ndarray
     density: np.ndarray
     pressure: np.ndarray
+    energy: np.ndarray
     kind: np.ndarray
 
 
@@ -108,6 +109,7 @@ def _frame(state: State) -> Frame:
         velocity=np.asarray(state.velocity),
         density=np.asarray(state.density),
         pressure=np.asarray(state.pressure),
+        energy=np.asarray(state.energy),
         kind=np.asarray(state.kind),
     )
 

@@ -53,7 +53,7 @@ def test_run_writes_outputs(tmp_path):
     )
     assert rc == 0
     data = np.load(out / "final.npz")
-    assert set(data.files) == {"position", "velocity", "density", "pressure", "kind"}
+    assert set(data.files) == {"position", "velocity", "density", "pressure", "energy", "kind"}
     summary = json.loads((out / "summary.json").read_text())
     assert summary["scene"] == "shock_tube"
     assert summary["params"]["av_alpha"] == pytest.approx(0.8)
@@ -94,7 +94,8 @@ def test_vtu_output_reads_back(tmp_path):
     assert len(files) >= 2 and all(f.name in pvd for f in files)
     final = np.load(out / "final.npz")
     mesh = meshio.read(files[-1])
-    assert set(mesh.point_data) >= {"velocity", "density", "pressure", "kind"}
+    assert set(mesh.point_data) >= {"velocity", "density", "pressure", "energy", "kind"}
     # the same float64 array written to two files: exact up to the VTU text/binary round trip
-    np.testing.assert_allclose(mesh.point_data["pressure"], final["pressure"], rtol=1e-12)
+    for field in ("pressure", "energy"):
+        np.testing.assert_allclose(mesh.point_data[field], final[field], rtol=1e-12)
     assert mesh.points.shape == (len(final["kind"]), 3)
