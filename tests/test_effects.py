@@ -99,7 +99,7 @@ def test_viscosity_damps_shear_wave():
     free = m.simulate(periodic_gas([gas], velocity=shear, nu=nu), t)
     assert ke(free) == pytest.approx(ke0, rel=1e-3)
     decay = ke(visc) / ke0
-    assert decay < 0.7  # analytic exp(-2 nu k^2 t) = 0.67; measured precisely in test_viscosity
+    assert decay < 0.7  # analytic exp(-2 nu k^2 t) = 0.67; measured precisely in test_viscosity.py
     assert decay > 0.5
 
 
