@@ -5,6 +5,7 @@ flow and incompressible free-surface flow with one Lagrangian particle algorithm
 prediction, a matrix-free Helmholtz pressure equation solved by CG, and a correction.
 """
 
+from . import differentiable as differentiable
 from . import effects as effects
 from . import io as io
 from . import operators as operators
@@ -34,5 +35,8 @@ from .state import Params as Params
 from .state import State as State
 from .step import make_step as make_step
 from .step import stable_dt as stable_dt
+from .sweep import SweepResult as SweepResult
+from .sweep import stack_params as stack_params
+from .sweep import sweep as sweep
 
 __version__ = "0.1.0"

@@ -25,6 +25,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax.scipy.sparse.linalg import cg
 
 __all__ = ["PressureSystem", "solve", "assemble_dense"]
@@ -75,15 +76,20 @@ def solve(system: PressureSystem, x0, *, tol: float, maxiter: int):
         system.rhs,
         x0=x0,
         tol=tol,
-        atol=0.0,
+        # a floor far below any primal threshold: the tangent and adjoint solves reuse this
+        # routine, and a zero right-hand side with atol = 0 would iterate into 0/0
+        atol=float(np.finfo(system.rhs.dtype).tiny ** 0.25),
         maxiter=maxiter,
         M=lambda r: inv_diag * r,
     )
-    res = system.rhs - system.matvec(x)
-    bnorm = jnp.linalg.norm(system.rhs)
+    # a diagnostic only: computed on stopped values, so that no tangent of |r| (undefined at
+    # r = 0) is ever formed
+    sys_c, x_c = jax.lax.stop_gradient((system, x))
+    res = sys_c.rhs - sys_c.matvec(x_c)
+    bnorm = jnp.linalg.norm(sys_c.rhs)
     rnorm = jnp.linalg.norm(res)
     residual = jnp.where(bnorm > 0, rnorm / jnp.where(bnorm > 0, bnorm, 1.0), rnorm)
-    return x, jax.lax.stop_gradient(residual)
+    return x, residual
 
 
 def assemble_dense(system: PressureSystem):

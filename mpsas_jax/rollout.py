@@ -7,8 +7,9 @@ the host driver (:mod:`mpsas_jax.simulate`) redoes the chunk after reallocating.
 
 Each step takes ``dt = min(stable_dt, t_end - t)``; once ``t`` reaches ``t_end`` the remaining
 steps of the chunk leave the state unchanged, so a run ends exactly at ``t_end``. Each step is
-wrapped in ``jax.checkpoint`` so that reverse-mode memory grows with the number of steps only by
-the carried state, not by every intermediate of every step.
+wrapped in ``jax.checkpoint`` (``Config.checkpoint``, default on) so that reverse-mode memory
+grows with the number of steps only by the carried state, not by every intermediate of every
+step.
 """
 
 from __future__ import annotations
@@ -88,9 +89,8 @@ def make_chunk(config: Config, domain: Domain, steps: int):
             return (state, nbrs, overflow, escaped), info
 
         carry = (state, nbrs, jnp.asarray(False), jnp.asarray(False))
-        (state, nbrs, overflow, escaped), info = jax.lax.scan(
-            jax.checkpoint(one), carry, None, length=steps
-        )
+        body = jax.checkpoint(one) if config.checkpoint else one
+        (state, nbrs, overflow, escaped), info = jax.lax.scan(body, carry, None, length=steps)
         return state, nbrs, ChunkOut(overflow=overflow, escaped=escaped, info=info)
 
     return chunk

@@ -23,6 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .differentiable import is_traced, plan, rollout
 from .rollout import make_chunk, neighbor_search
 from .state import FLUID, Params, State
 
@@ -157,6 +158,18 @@ def _first_bad(state: State):
     return None
 
 
+def _simulate_traced(scene, t_end, params, dtype, scan_steps):
+    sizes = plan(scene, t_end, dtype)
+    steps = sizes.steps if scan_steps is None else int(scan_steps)
+    if steps < 1:
+        raise ValueError(f"scan_steps must be >= 1, got {steps}")
+    state, ok = rollout(scene, params, t_end, steps=steps, capacity=sizes.capacity, dtype=dtype)
+    stats = dict(ok=ok, scan_steps=steps, neighbor_capacity=sizes.capacity, dtype=str(dtype))
+    with jax.ensure_compile_time_eval():
+        first = _frame(scene.state.astype(dtype))
+    return Result(state=state, stats=stats, frames=[first], scene=scene, params=params)
+
+
 def simulate(
     scene,
     t_end: float | None = None,
@@ -168,6 +181,7 @@ def simulate(
     progress: bool | None = None,
     on_cg_failure: str = "raise",
     max_steps: int = 10_000_000,
+    scan_steps: int | None = None,
 ) -> Result:
     """Run ``scene`` to ``t_end`` and return a :class:`Result`.
 
@@ -182,6 +196,15 @@ def simulate(
       on_cg_failure: ``"raise"`` (default) or ``"warn"`` when a CG solve ends above
         ``cg_check * cg_tol``.
       max_steps: safety cap on the number of steps.
+      scan_steps: traced mode only (see below): the fixed number of steps of the pure rollout
+        (default: planned by one host run at ``scene.params``, plus 25%).
+
+    Traced parameters: inside ``jax.grad``, ``jax.vmap`` or ``jax.jit`` (any leaf of ``params``
+    a tracer), ``simulate`` runs :func:`mpsas_jax.differentiable.rollout`, one ``lax.scan`` of a
+    fixed length with the neighbour capacity planned on the host. No host checks can run on
+    traced values, so a run that overflowed, let a particle escape or did not reach ``t_end``
+    returns a state of NaNs (``result.stats["ok"]`` is then False); frames hold only the
+    initial state, and ``stats`` only ``ok``, ``scan_steps`` and ``neighbor_capacity``.
     """
     if on_cg_failure not in ("raise", "warn"):
         raise ValueError(f"on_cg_failure must be 'raise' or 'warn', got {on_cg_failure!r}")
@@ -194,6 +217,8 @@ def simulate(
     if steps < 1:
         raise ValueError(f"chunk_steps must be >= 1, got {steps}")
     dtype = _default_dtype() if dtype is None else jnp.dtype(dtype)
+    if is_traced(params):
+        return _simulate_traced(scene, t_end, params, dtype, scan_steps)
     state = scene.state.astype(dtype)
     params = params.astype(dtype)
     if progress is None:
