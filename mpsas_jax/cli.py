@@ -163,7 +163,22 @@ def _run(args) -> int:
         f"t_end = {t_end:g}, effects: {', '.join(scene.config.effect_names)}",
         flush=True,
     )
-    result = simulate(scene, t_end, save_every=save_every, progress=None)
+    from .simulate import SimulationError, save_state
+
+    ckpt = dict(checkpoint_every=args.checkpoint_every, resume=args.resume)
+    if args.checkpoint_every is not None or args.resume:
+        ckpt["checkpoint_dir"] = out / "checkpoint"
+    try:
+        result = simulate(scene, t_end, save_every=save_every, progress=None, **ckpt)
+    except SimulationError as e:
+        if e.last_good_state is not None:
+            path = save_state(out / "last_good.npz", e.last_good_state)
+            print(f"mpsas: saved the last good state to {path}", file=sys.stderr)
+        raise
+    except (FileNotFoundError, ValueError) as e:
+        if args.resume:
+            raise UsageError(str(e)) from e
+        raise
     st = result.state
     np.savez(
         out / "final.npz",
@@ -215,6 +230,18 @@ def main(argv=None) -> int:
         help="also write ParaView .vtu/.pvd frames with 'vtu'",
     )
     run.add_argument("--float32", action="store_true", help="run in float32 (default float64)")
+    run.add_argument(
+        "--checkpoint-every",
+        type=float,
+        default=None,
+        metavar="T",
+        help="write OUT/checkpoint/checkpoint.npz every T of simulated time (atomic)",
+    )
+    run.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue from OUT/checkpoint/checkpoint.npz (same scene, options and t_end)",
+    )
     args = parser.parse_args(argv)
     try:
         if args.cmd == "list":

@@ -17,12 +17,14 @@ import dataclasses
 import sys
 import time as _time
 import warnings
+from pathlib import Path
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .checkpoint import CHECKPOINT_NAME, fingerprint, load_checkpoint, save_checkpoint
 from .differentiable import is_traced, plan, rollout
 from .rollout import make_chunk, neighbor_search
 from .state import FLUID, Params, State
@@ -115,6 +117,23 @@ def _frame(state: State) -> Frame:
     )
 
 
+def save_state(path, state: State) -> Path:
+    """Write a state's arrays to ``path`` (``.npz``), atomically (temporary file + rename)."""
+    import os
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as fh:
+        np.savez(
+            fh, **{f.name: np.asarray(getattr(state, f.name)) for f in dataclasses.fields(state)}
+        )
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+    return path
+
+
 def _default_dtype():
     return jnp.zeros(()).dtype  # float64 when jax_enable_x64 is on, else float32
 
@@ -182,6 +201,9 @@ def simulate(
     on_cg_failure: str = "raise",
     max_steps: int = 10_000_000,
     scan_steps: int | None = None,
+    checkpoint_every: float | None = None,
+    checkpoint_dir=None,
+    resume: bool = False,
 ) -> Result:
     """Run ``scene`` to ``t_end`` and return a :class:`Result`.
 
@@ -196,6 +218,14 @@ def simulate(
       on_cg_failure: ``"raise"`` (default) or ``"warn"`` when a CG solve ends above
         ``cg_check * cg_tol``.
       max_steps: safety cap on the number of steps.
+      checkpoint_every: write ``checkpoint_dir/checkpoint.npz`` (atomically) at the first chunk
+        boundary after every this much simulated time, and at the end.
+      checkpoint_dir: folder of the checkpoint; a failed run also saves its last good state
+        there as ``last_good.npz``.
+      resume: continue from ``checkpoint_dir/checkpoint.npz``. The checkpoint must come from a
+        run with the same scene, params, dtype, ``t_end`` and ``chunk_steps`` (else
+        ``ValueError``); the resumed run then equals the uninterrupted one bit for bit.
+        ``frames`` start at the resumed state.
       scan_steps: traced mode only (see below): the fixed number of steps of the pure rollout
         (default: planned by one host run at ``scene.params``, plus 25%).
 
@@ -225,12 +255,30 @@ def simulate(
         progress = sys.stderr.isatty()
 
     search = neighbor_search(config, domain)
-    nbrs = search.allocate(state.position)
+    if checkpoint_every is not None and not (
+        np.isfinite(checkpoint_every) and checkpoint_every > 0
+    ):
+        raise ValueError(f"checkpoint_every must be > 0 (simulated time), got {checkpoint_every}")
+    if (checkpoint_every is not None or resume) and checkpoint_dir is None:
+        raise ValueError("checkpoint_every and resume need checkpoint_dir (a folder)")
+    ckpt_path = None if checkpoint_dir is None else Path(checkpoint_dir) / CHECKPOINT_NAME
+    fp = fingerprint(scene, params, dtype, t_end, steps) if ckpt_path is not None else None
+    alloc_position, alloc_extra = state.position, 0
+    restored = None
+    if resume:
+        state, nbrs, alloc_position, alloc_extra, counters, saved_next = load_checkpoint(
+            ckpt_path, search=search, fp=fp, dtype=dtype
+        )
+        restored = counters
+    else:
+        nbrs = search.allocate(state.position)
     t_end_arr = jnp.asarray(t_end, dtype)
     t_end = float(t_end_arr)  # the end time as the run's dtype represents it
 
     frames = [_frame(state)]
     next_save = save_every if save_every else None
+    if restored is not None and save_every:
+        next_save = saved_next if saved_next is not None else next_save
     stats = dict(
         steps=0,
         chunks=0,
@@ -241,6 +289,24 @@ def simulate(
         compile_time_s=0.0,
         wall_time_s=0.0,
     )
+    if restored is not None:
+        stats.update(restored)
+    next_ckpt = None
+    if checkpoint_every is not None:
+        next_ckpt = (np.floor(float(state.time) / checkpoint_every) + 1) * checkpoint_every
+
+    def write_checkpoint():
+        save_checkpoint(
+            ckpt_path,
+            state=state,
+            nbrs=nbrs,
+            alloc_position=alloc_position,
+            alloc_extra=alloc_extra,
+            stats=stats,
+            next_save=next_save,
+            fp=fp,
+        )
+
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -257,6 +323,7 @@ def simulate(
             if bool(out.overflow):
                 extra = max(8, cap // 2) * (2 ** stats["reallocations"])
                 nbrs = search.allocate(state.position, extra_capacity=extra)
+                alloc_position, alloc_extra = state.position, extra
                 stats["reallocations"] += 1
                 continue
             dts = np.asarray(out.info.dt)
@@ -309,6 +376,10 @@ def simulate(
             stats["steps"] += taken
             stats["chunks"] += 1
             state, nbrs = new_state, new_nbrs
+            if next_ckpt is not None and float(state.time) >= next_ckpt - 1e-12 * t_end:
+                write_checkpoint()
+                while next_ckpt <= float(state.time) + 1e-12 * t_end:
+                    next_ckpt += checkpoint_every
             t_now = float(state.time)
             if next_save is not None and t_now >= next_save - 1e-12 * t_end:
                 frames.append(_frame(state))
@@ -318,9 +389,15 @@ def simulate(
                 bar.n = min(t_now, t_end)
                 bar.set_postfix(steps=stats["steps"], cg_res=f"{worst:.1e}", refresh=False)
                 bar.refresh()
+    except SimulationError as err:
+        if checkpoint_dir is not None and err.last_good_state is not None:
+            save_state(Path(checkpoint_dir) / "last_good.npz", err.last_good_state)
+        raise
     finally:
         if bar is not None:
             bar.close()
+    if next_ckpt is not None:
+        write_checkpoint()
     if frames[-1].time != float(state.time):
         frames.append(_frame(state))
     stats["wall_time_s"] = _time.perf_counter() - t_start - stats["compile_time_s"]
