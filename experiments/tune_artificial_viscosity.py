@@ -13,6 +13,7 @@ Writes ``experiments/tune_artificial_viscosity.json`` and ``tune_artificial_visc
 (loss curve, parameter paths, held-out profiles)::
 
     python experiments/tune_artificial_viscosity.py [--iterations 12] [--tune-resolution 50]
+        [--tag res50]   # writes tune_artificial_viscosity_res50.{json,png}
 """
 
 from __future__ import annotations
@@ -90,7 +91,9 @@ def main():
     ap.add_argument("--iterations", type=int, default=12)
     ap.add_argument("--tune-resolution", type=int, default=50)
     ap.add_argument("--learning-rate", type=float, default=0.15)
+    ap.add_argument("--tag", default="", help="suffix of the output file names")
     args = ap.parse_args()
+    stem = "tune_artificial_viscosity" + (f"_{args.tag}" if args.tag else "")
 
     sc = scene_for("sod", args.tune_resolution)
     p0 = sc.params.astype(np.float64)
@@ -147,7 +150,7 @@ def main():
         history=history,
         checks=checks,
     )
-    (HERE / "tune_artificial_viscosity.json").write_text(json.dumps(out, indent=2))
+    (HERE / f"{stem}.json").write_text(json.dumps(out, indent=2))
 
     fig, ax = plt.subplots(1, 3, figsize=(15, 4))
     ax[0].plot([h["loss"] for h in history], "o-")
@@ -175,8 +178,8 @@ def main():
     ax[2].set_ylabel("rho")
     ax[2].legend()
     fig.tight_layout()
-    fig.savefig(HERE / "tune_artificial_viscosity.png", dpi=110)
-    print("wrote", HERE / "tune_artificial_viscosity.json")
+    fig.savefig(HERE / f"{stem}.png", dpi=110)
+    print("wrote", HERE / f"{stem}.json")
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ from . import effects as effects
 from . import io as io
 from . import operators as operators
 from . import plot as plot
+from . import resources as resources
 from . import riemann as riemann
 from . import scenes as scenes
 from . import validation as validation

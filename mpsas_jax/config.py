@@ -36,6 +36,8 @@ class Config:
       skin: Verlet skin of the neighbour list, in ``l0``.
       capacity_multiplier: spare neighbour-buffer capacity at allocation.
       chunk_steps: steps per compiled chunk between host checks (overflow, NaN, progress).
+      min_spacing: at the start of a run, two particles closer than ``min_spacing * l0`` are
+        reported as overlapping (``ValueError``); duplicates are the zero-distance case.
       checkpoint: wrap every step of the scan in ``jax.checkpoint``, so that reverse-mode
         memory holds one carried state per step instead of every intermediate of every step.
     """
@@ -56,6 +58,7 @@ class Config:
     skin: float = 0.3
     capacity_multiplier: float = 1.3
     chunk_steps: int = 50
+    min_spacing: float = 0.25
     checkpoint: bool = True
 
     def __post_init__(self):

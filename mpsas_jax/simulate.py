@@ -26,6 +26,7 @@ import numpy as np
 
 from .checkpoint import CHECKPOINT_NAME, fingerprint, load_checkpoint, save_checkpoint
 from .differentiable import is_traced, plan, rollout
+from .resources import check_memory
 from .rollout import make_chunk, neighbor_search
 from .state import FLUID, Params, State
 
@@ -115,6 +116,27 @@ def _frame(state: State) -> Frame:
         energy=np.asarray(state.energy),
         kind=np.asarray(state.kind),
     )
+
+
+def _check_overlaps(state, nbrs, domain, config):
+    """Refuse initial particle sets with duplicate or overlapping particles."""
+    from .neighbors import build_pairs
+
+    with jax.ensure_compile_time_eval():
+        pairs = build_pairs(state.position, nbrs.idx, domain)
+        r2 = np.where(np.asarray(pairs.valid), np.asarray(pairs.r2), np.inf)
+    k = int(np.argmin(r2))
+    i, slot = np.unravel_index(k, r2.shape)
+    r_min = float(np.sqrt(r2[i, slot]))
+    if r_min < config.min_spacing * config.l0:
+        j = int(np.asarray(pairs.j)[i, slot])
+        what = "duplicate" if r_min == 0.0 else "overlapping"
+        raise ValueError(
+            f"{what} particles {int(i)} and {j} at {np.asarray(state.position)[i].tolist()} and "
+            f"{np.asarray(state.position)[j].tolist()} (distance {r_min:.3g} < "
+            f"{config.min_spacing} l0 = {config.min_spacing * config.l0:.3g}); remove one, or "
+            "lower Config.min_spacing if this is intended"
+        )
 
 
 def save_state(path, state: State) -> Path:
@@ -249,6 +271,7 @@ def simulate(
     dtype = _default_dtype() if dtype is None else jnp.dtype(dtype)
     if is_traced(params):
         return _simulate_traced(scene, t_end, params, dtype, scan_steps)
+    check_memory(scene.num_particles, config, jnp.dtype(dtype).itemsize, what=f"{scene.name}")
     state = scene.state.astype(dtype)
     params = params.astype(dtype)
     if progress is None:
@@ -272,6 +295,7 @@ def simulate(
         restored = counters
     else:
         nbrs = search.allocate(state.position)
+        _check_overlaps(state, nbrs, domain, config)
     t_end_arr = jnp.asarray(t_end, dtype)
     t_end = float(t_end_arr)  # the end time as the run's dtype represents it
 

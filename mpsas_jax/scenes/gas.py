@@ -7,6 +7,7 @@ import numpy as np
 from .. import effects as fx
 from ..config import Config
 from ..neighbors import Domain
+from ..resources import check_memory
 from ..riemann import RiemannProblem
 from ..state import FLUID, WALL, Params
 from .base import Scene, make_state
@@ -71,6 +72,13 @@ def shock_tube(
     ext_l = int(np.ceil(max(prob.left[1], 0.0) * prob.t_end / l0))
     ext_r = int(np.ceil(max(-prob.right[1], 0.0) * prob.t_end / l0))
     n_gas = resolution + ext_l + ext_r
+    effects = [fx.IdealGas(), fx.ArtificialViscosity(), fx.ArtificialConductivity(), fx.Walls()]
+    if heat_conduction:
+        effects.append(fx.HeatConduction())
+    config = Config(dim=2, l0=l0, effects=tuple(effects), cfl=0.25, dt_max=1.0)
+    check_memory(
+        (n_gas + 2 * wall_layers) * rows, config, what=f"shock_tube(resolution={resolution})"
+    )
     i = np.arange(n_gas + 2 * wall_layers) - wall_layers - ext_l
     xs = x_min + (i + 0.5) * l0
     ys = (np.arange(rows) + 0.5) * l0
@@ -99,10 +107,6 @@ def shock_tube(
     )
     domain = Domain(box=box, periodic=(False, True))
 
-    effects = [fx.IdealGas(), fx.ArtificialViscosity(), fx.ArtificialConductivity(), fx.Walls()]
-    if heat_conduction:
-        effects.append(fx.HeatConduction())
-    config = Config(dim=2, l0=l0, effects=tuple(effects), cfl=0.25, dt_max=1.0)
     params = Params(gravity=(0.0, 0.0), gamma=float(gamma)).astype(np.float64)
     state = make_state(pos, vel, rho, p, energy, mass, kind)
     return Scene(

@@ -9,6 +9,7 @@ import numpy as np
 from .. import effects as fx
 from ..config import Config
 from ..neighbors import Domain
+from ..resources import check_memory
 from ..state import FLUID, Params
 from .base import Scene, make_state, tank_walls
 
@@ -52,6 +53,13 @@ def _liquid_config(l0, dt_max, viscosity_on=True):
         dt_max=dt_max,
         cg_maxiter=3000,
     )
+
+
+def _tank_count(width, height, l0):
+    """Number of wall and dummy particles of a tank (for the memory check)."""
+    layers = WALL_LAYERS + DUMMY_LAYERS
+    nx, ny = int(round(width / l0)), int(round(height / l0))
+    return (nx + 2 * layers) * (ny + layers) - nx * ny
 
 
 def _check_positive(name, v):
@@ -133,10 +141,13 @@ def dam_break(
         )
     l0 = a / resolution
     nx, ny = int(round(a / l0)), int(round(h / l0))
-    ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
-    fluid = np.stack([(ii.ravel() + 0.5) * l0, (jj.ravel() + 0.5) * l0], -1)
     u_ref = np.sqrt(2 * g * h)
     config = _liquid_config(l0, dt_max=0.2 * l0 / u_ref, viscosity_on=viscosity > 0)
+    check_memory(
+        _tank_count(width, height, l0) + nx * ny, config, what=f"dam_break(resolution={resolution})"
+    )
+    ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    fluid = np.stack([(ii.ravel() + 0.5) * l0, (jj.ravel() + 0.5) * l0], -1)
     params = Params(gravity=(0.0, -g), viscosity=viscosity).astype(np.float64)
     t_end = 6.0 / np.sqrt(2 * g / a) if t_end is None else float(t_end)
     _check_positive("t_end", t_end)
@@ -167,10 +178,15 @@ def hydrostatic(
         raise ValueError(f"resolution must be an integer > 0, got {resolution!r}")
     l0 = depth / resolution
     nx, ny = int(round(width / l0)), int(round(depth / l0))
-    ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
-    fluid = np.stack([(ii.ravel() + 0.5) * l0, (jj.ravel() + 0.5) * l0], -1)
     u_ref = np.sqrt(g * depth)
     config = _liquid_config(l0, dt_max=0.2 * l0 / u_ref, viscosity_on=viscosity > 0)
+    check_memory(
+        _tank_count(width, 1.5 * depth, l0) + nx * ny,
+        config,
+        what=f"hydrostatic(resolution={resolution})",
+    )
+    ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    fluid = np.stack([(ii.ravel() + 0.5) * l0, (jj.ravel() + 0.5) * l0], -1)
     params = Params(gravity=(0.0, -g), viscosity=viscosity).astype(np.float64)
     ref = HydrostaticReference(width=width, depth=depth, g=g, rho=float(params.rest_density))
     opts = dict(width=width, depth=depth, resolution=int(resolution), viscosity=viscosity, g=g)

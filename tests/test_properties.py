@@ -1,0 +1,55 @@
+"""Property tests (hypothesis): random valid Riemann problems stay finite and positive, and
+float32 agrees with float64 on Sod."""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import mpsas_jax as m
+from mpsas_jax.validation import shock_tube_errors
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    log_rho_ratio=st.floats(-2.0, 2.0),  # density ratio up to 100 either way
+    log_p_ratio=st.floats(-4.0, 4.0),  # pressure ratio up to 1e4 either way
+    x0=st.floats(0.35, 0.65),
+)
+def test_random_riemann_problems_stay_finite_and_positive(log_rho_ratio, log_p_ratio, x0):
+    left = (1.0, 0.0, 1.0)
+    right = (10.0**log_rho_ratio, 0.0, 10.0**log_p_ratio)
+    sc = m.scenes.shock_tube(left=left, right=right, x0=x0, resolution=30)
+    # a short run: the waves form and travel a few spacings
+    c_max = max(np.sqrt(1.4 * p / r) for r, _, p in (left, right))
+    t_end = 6 * sc.config.l0 / c_max
+    res = m.simulate(sc, t_end)
+    s = res.state
+    fluid = np.asarray(s.kind) == m.FLUID
+    for name in ("position", "velocity", "density", "pressure", "energy"):
+        assert np.all(np.isfinite(np.asarray(getattr(s, name)))), name
+    assert np.min(np.asarray(s.density)[fluid]) > 0
+    assert np.min(np.asarray(s.pressure)[fluid]) > 0
+    assert res.stats["cg_residual_max"] < 1e-7
+
+
+def test_float32_agrees_with_float64_on_sod():
+    """Default Sod at t = 0.2: the float32 density field is within 0.01 (mean absolute, 1.1% of
+    the density range) of the float64 one, and float32 meets the same Sod accuracy bound
+    (L1(rho) <= 0.02). Measured: mean |drho| 6.9e-3; L1 0.0170 (f32) and 0.0154 (f64) -- float32
+    is the noisier of the two because the gas's transverse instability (README, limits) grows
+    from rounding, so its L1 error is 11% larger; the bound is the accuracy target, not a fit."""
+    sc = m.scenes.shock_tube()
+    r64 = m.simulate(sc, 0.2, dtype=np.float64)
+    r32 = m.simulate(sc, 0.2, dtype=np.float32)
+    fluid = np.asarray(sc.state.kind) == m.FLUID
+    d = np.abs(np.asarray(r32.state.density, np.float64) - np.asarray(r64.state.density))
+    e64 = shock_tube_errors(r64.state, sc)["l1_density"]
+    e32 = shock_tube_errors(r32.state, sc)["l1_density"]
+    print(f"mean |rho32 - rho64| = {d[fluid].mean():.2e}; L1 {e32:.5f} (f32) {e64:.5f} (f64)")
+    assert d[fluid].mean() < 0.01
+    assert e64 <= 0.02 and e32 <= 0.02
+
+
+if __name__ == "__main__":
+    pytest.main([__file__, "-s"])
