@@ -113,14 +113,15 @@ def gradient_costs(scene):
                 mem.temp_size_in_bytes + mem.argument_size_in_bytes + mem.output_size_in_bytes
             )
         key = "checkpointed" if remat else "no_checkpoint"
-        (val, grads), _, vg_s = timed(vg_c, *args, repeats=1)
-        entry = {
-            "grad_program_peak_bytes": peak,
-            "grad_compile_s": compile_grad,
-            "forward_plus_backward_s": vg_s,
-            "loss": float(val),
-            "grad": [float(g) for g in grads],
-        }
+        entry = {"grad_program_peak_bytes": peak, "grad_compile_s": compile_grad}
+        try:
+            (val, grads), _, vg_s = timed(vg_c, *args, repeats=1)
+        except jax.errors.JaxRuntimeError as e:  # without checkpointing it may not fit
+            entry["run"] = f"failed: {str(e).splitlines()[0][:200]}"
+            out[key] = entry
+            print(key, entry, flush=True)
+            continue
+        entry.update(forward_plus_backward_s=vg_s, loss=float(val), grad=[float(g) for g in grads])
         if remat:
             fwd_c = fwd.lower(*args).compile()
             _, _, fwd_s = timed(fwd_c, *args, repeats=1)
@@ -181,13 +182,17 @@ def main():
         "fwd+bwd\n(checkpointed)",
         "fwd+bwd\n(no checkpoint)",
     ]
+    nc = g["no_checkpoint"]
     vals = [
         g["host_forward_s"],
         g["checkpointed"]["rollout_forward_s"],
         g["checkpointed"]["forward_plus_backward_s"],
-        g["no_checkpoint"]["forward_plus_backward_s"],
+        nc.get("forward_plus_backward_s", 0.0),
     ]
-    ax[0].bar(labels, vals)
+    bars = ax[0].bar(labels, vals)
+    if "forward_plus_backward_s" not in nc:
+        gb = (nc["grad_program_peak_bytes"] or 0) / 1e9
+        ax[0].text(bars[3].get_x(), 0.5, f"not run:\nneeds {gb:.0f} GB", fontsize=8)
     ax[0].set_ylabel("wall time (s), compile excluded")
     ax[0].set_title(f"default Sod, {g['particles']} particles, {g['steps']} steps")
     rows = out["sweep"]["rows"]

@@ -71,9 +71,15 @@ def _summary(scene, result, out: Path) -> dict:
         times = np.array([f.time for f in result.frames])
         fronts = np.array([val.dam_break_front(f, scene) for f in result.frames])
         dev = val.front_deviation(times, fronts, ref)
+        fronts_c = np.array(
+            [val.dam_break_front(f, scene, min_neighbours=4) for f in result.frames]
+        )
+        dev_c = val.front_deviation(times, fronts_c, ref)
         summary["errors"] = {
             "front_deviation": dev["mean_relative_deviation"],
             "front_signed_deviation": dev["mean_signed_deviation"],
+            # the leading edge of the connected water (>= 4 fluid neighbours), for comparison
+            "front_deviation_connected": dev_c["mean_relative_deviation"],
             "points": dev["points"],
         }
         summary["front"] = {"t": times.tolist(), "Z": fronts.tolist()}

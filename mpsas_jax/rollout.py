@@ -47,12 +47,62 @@ def neighbor_search(config: Config, domain: Domain) -> NeighborSearch:
     )
 
 
-def make_chunk(config: Config, domain: Domain, steps: int):
-    """``chunk(state, nbrs, params, t_end) -> (state, nbrs, ChunkOut)``, pure and jittable."""
+def make_chunk(config: Config, domain: Domain, steps: int, batched: bool = False):
+    """``chunk(state, nbrs, params, t_end) -> (state, nbrs, ChunkOut)``, pure and jittable.
+
+    With ``batched=True`` every argument but ``t_end`` carries a leading batch axis (a sweep).
+    The step is ``vmap``-ed, but the neighbour-list update is not: under ``vmap`` jax-md's
+    rebuild test would become a select that rebuilds every list at every step, and a vmapped
+    cell-list build is slow on the CPU. Instead the lists are updated one member at a time
+    (``lax.map``, each by its own test) in steps where some member has moved far enough to need
+    it, so every member follows exactly the path of its own single run.
+    """
     step = make_step(config, domain)
     search = neighbor_search(config, domain)
     box = jnp.asarray(domain.box)
     closed = ~jnp.asarray(domain.periodic)
+    # a little below jax-md's own threshold (skin/2): the gate may open early, never late
+    gate2 = (0.45 * search.skin) ** 2
+
+    def advance(state, nbrs, params, overflow, escaped, t_end, eps):
+        dtype = state.position.dtype
+        remaining = t_end - state.time
+        dt = stable_dt(config, state, params)
+        # within rounding of t_end: no step, the clock snaps to t_end (a dt of a few ulps
+        # would make the compressibility term 1/dt^2 overflow)
+        running = remaining > eps
+        last = remaining <= dt * (1 + 1e-6) + eps
+        # two equal steps instead of a full one and a sliver: a tiny last step would make
+        # the liquid's 1/dt and 1/dt^2 source terms jump
+        dt = jnp.where(remaining < 2 * dt, 0.5 * remaining, dt)
+        dt = jnp.where(last, remaining, dt)
+        dt = jnp.where(running, dt, jnp.asarray(config.dt_max, dtype))
+        overflow = overflow | (nbrs.did_buffer_overflow != 0)
+        new, info = step(state, nbrs.idx, params, dt)
+        # the step may shorten dt (force criterion); snap to t_end only if it did not
+        last = last & (info.dt >= dt)
+        new = new.replace(time=jnp.where(last, t_end, new.time))
+        state = jax.tree_util.tree_map(lambda a, b: jnp.where(running, a, b), new, state)
+        state = state.replace(time=jnp.where(running, state.time, t_end))
+        out_x = (state.position < 0) | (state.position >= box)
+        escaped = escaped | jnp.any((state.kind == FLUID)[:, None] & out_x & closed)
+        info = StepInfo(
+            dt=jnp.where(running, info.dt, 0.0),
+            cg_residual=jnp.where(running, info.cg_residual, 0.0),
+        )
+        return state, overflow, escaped, info
+
+    def update_batch(position, nbrs):
+        def moved2(x, ref):
+            dx = jax.vmap(domain.displacement)(x, ref)
+            return jnp.max(jnp.sum(dx * dx, -1))
+
+        need = jnp.max(jax.vmap(moved2)(position, nbrs.reference_position)) > gate2
+        # lax.map, not vmap: a vmapped cell-list build is several times slower on the CPU
+        def rebuild(n):
+            return jax.lax.map(lambda a: search.update(a[0], a[1]), (position, n))
+
+        return jax.lax.cond(need, rebuild, lambda n: n, nbrs)
 
     def chunk(state: State, nbrs, params: Params, t_end):
         dtype = state.position.dtype
@@ -61,36 +111,22 @@ def make_chunk(config: Config, domain: Domain, steps: int):
 
         def one(carry, _):
             state, nbrs, overflow, escaped = carry
-            remaining = t_end - state.time
-            dt = stable_dt(config, state, params)
-            # within rounding of t_end: no step, the clock snaps to t_end (a dt of a few ulps
-            # would make the compressibility term 1/dt^2 overflow)
-            running = remaining > eps
-            last = remaining <= dt * (1 + 1e-6) + eps
-            # two equal steps instead of a full one and a sliver: a tiny last step would make
-            # the liquid's 1/dt and 1/dt^2 source terms jump
-            dt = jnp.where(remaining < 2 * dt, 0.5 * remaining, dt)
-            dt = jnp.where(last, remaining, dt)
-            dt = jnp.where(running, dt, jnp.asarray(config.dt_max, dtype))
-            nbrs = search.update(state.position, nbrs)
-            overflow = overflow | (nbrs.did_buffer_overflow != 0)
-            new, info = step(state, nbrs.idx, params, dt)
-            # the step may shorten dt (force criterion); snap to t_end only if it did not
-            last = last & (info.dt >= dt)
-            new = new.replace(time=jnp.where(last, t_end, new.time))
-            state = jax.tree_util.tree_map(lambda a, b: jnp.where(running, a, b), new, state)
-            state = state.replace(time=jnp.where(running, state.time, t_end))
-            out_x = (state.position < 0) | (state.position >= box)
-            escaped = escaped | jnp.any((state.kind == FLUID)[:, None] & out_x & closed)
-            info = StepInfo(
-                dt=jnp.where(running, info.dt, 0.0),
-                cg_residual=jnp.where(running, info.cg_residual, 0.0),
-            )
+            if batched:
+                nbrs = update_batch(state.position, nbrs)
+                fn = jax.vmap(advance, in_axes=(0, 0, 0, 0, 0, None, None))
+            else:
+                nbrs = search.update(state.position, nbrs)
+                fn = advance
+            state, overflow, escaped, info = fn(state, nbrs, params, overflow, escaped, t_end, eps)
             return (state, nbrs, overflow, escaped), info
 
-        carry = (state, nbrs, jnp.asarray(False), jnp.asarray(False))
+        shape = state.time.shape  # () or (batch,)
+        flags = jnp.zeros(shape, bool)
+        carry = (state, nbrs, flags, flags)
         body = jax.checkpoint(one) if config.checkpoint else one
         (state, nbrs, overflow, escaped), info = jax.lax.scan(body, carry, None, length=steps)
+        if batched:  # per-step diagnostics as (batch, steps), like a vmapped chunk
+            info = jax.tree_util.tree_map(lambda a: jnp.swapaxes(a, 0, 1), info)
         return state, nbrs, ChunkOut(overflow=overflow, escaped=escaped, info=info)
 
     return chunk

@@ -90,18 +90,18 @@ def _signature(args):
     return tree, tuple((jnp.shape(x), jnp.result_type(x)) for x in leaves)
 
 
-def compiled_chunk(config, domain, steps, args):
+def compiled_chunk(config, domain, steps, args, batched: bool = False, placement=None):
     """Ahead-of-time compiled chunk for these argument shapes; ``(fn, compile_seconds)``.
 
-    Compiled programs are cached per (config, domain, chunk length, argument shapes), so a
-    second run of a scene of the same shape compiles nothing.
+    Compiled programs are cached per (config, domain, chunk length, argument shapes, batched,
+    device placement), so a second run of a scene of the same shape compiles nothing.
     """
-    key = (config, domain, steps, _signature(args))
+    key = (config, domain, steps, _signature(args), batched, placement)
     fn = _CHUNKS.get(key)
     if fn is not None:
         return fn, 0.0
     tc = _time.perf_counter()
-    fn = jax.jit(make_chunk(config, domain, steps)).lower(*args).compile()
+    fn = jax.jit(make_chunk(config, domain, steps, batched=batched)).lower(*args).compile()
     _CHUNKS[key] = fn
     return fn, _time.perf_counter() - tc
 

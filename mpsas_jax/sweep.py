@@ -19,8 +19,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from .rollout import make_chunk, neighbor_search
-from .simulate import SimulationError, check_params
+from .rollout import neighbor_search
+from .simulate import SimulationError, check_params, compiled_chunk
 from .state import FLUID, Params
 
 __all__ = ["sweep", "SweepResult", "stack_params"]
@@ -176,7 +176,10 @@ def sweep(
     search = neighbor_search(config, domain)
     nbrs = place(_allocate_batch(search, [scene.state.astype(dtype).position] * b))
     t_end_arr = jnp.asarray(t_end, dtype)
-    chunk = jax.jit(jax.vmap(make_chunk(config, domain, steps), in_axes=(0, 0, 0, None)))
+    placement = tuple(str(d) for d in devices)
+
+    def compiled(args):
+        return compiled_chunk(config, domain, steps, args, batched=True, placement=placement)
 
     stats = dict(
         batch=b,
@@ -188,10 +191,9 @@ def sweep(
         wall_time_s=0.0,
         devices=[str(d) for d in devices],
     )
-    tc = _time.perf_counter()
-    chunk = chunk.lower(state, nbrs, params, t_end_arr).compile()
-    stats["compile_time_s"] = _time.perf_counter() - tc
+    chunk, stats["compile_time_s"] = compiled((state, nbrs, params, t_end_arr))
     t0 = _time.perf_counter()
+    loop_compile = 0.0
     limit = config.cg_check * config.tolerance(dtype)
     while np.min(np.asarray(state.time)) < t_end and stats["steps"].max() < max_steps:
         new_state, new_nbrs, out = chunk(state, nbrs, params, t_end_arr)
@@ -201,10 +203,9 @@ def sweep(
             extra = max(8, cap // 2) * (2 ** stats["reallocations"])
             nbrs = place(_allocate_batch(search, positions, minimum=cap + extra))
             stats["reallocations"] += 1
-            tc = _time.perf_counter()
-            chunk = jax.jit(jax.vmap(make_chunk(config, domain, steps), in_axes=(0, 0, 0, None)))
-            chunk = chunk.lower(state, nbrs, params, t_end_arr).compile()
-            stats["compile_time_s"] += _time.perf_counter() - tc
+            chunk, seconds = compiled((state, nbrs, params, t_end_arr))
+            stats["compile_time_s"] += seconds
+            loop_compile += seconds
             continue
         for name in ("position", "velocity", "density", "pressure", "energy"):
             arr = np.asarray(getattr(new_state, name))
@@ -246,7 +247,7 @@ def sweep(
         stats["chunks"] += 1
         state, nbrs = new_state, new_nbrs
     jax.block_until_ready(state)
-    stats["wall_time_s"] = _time.perf_counter() - t0
+    stats["wall_time_s"] = _time.perf_counter() - t0 - loop_compile  # compile excluded
     stats["steps"] = stats["steps"].tolist()
     stats["neighbor_capacity"] = int(nbrs.idx.shape[-1])
     stats["num_particles"] = int(state.position.shape[1])

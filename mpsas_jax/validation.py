@@ -94,11 +94,43 @@ def shock_tube_errors(state, scene, t=None) -> dict:
     return out
 
 
-def dam_break_front(state_or_frame, scene) -> float:
-    """Surge front ``Z``: largest ``x`` of fluid particles from the back wall (+ ``l0/2``)."""
+def dam_break_front(state_or_frame, scene, min_neighbours: int = 0) -> float:
+    """Surge front ``Z``: largest ``x`` of fluid particles from the back wall (+ ``l0/2``).
+
+    ``min_neighbours = 0`` is METHOD.md's measure (every fluid particle counts, so one droplet
+    thrown ahead sets the front). With ``min_neighbours = k`` only particles with at least ``k``
+    fluid neighbours within ``2.1 l0`` count: the leading edge of the connected water body (a
+    particle inside a continuous film one particle thick has 4), closer to what a photograph
+    of the surge measures. Reported beside the default, never instead of it.
+    """
     fluid = np.asarray(state_or_frame.kind) == FLUID
-    x = scene.physical_position(state_or_frame.position)[fluid, 0]
-    return float(x.max() + 0.5 * scene.config.l0)
+    x = scene.physical_position(state_or_frame.position)[fluid]
+    l0 = scene.config.l0
+    if min_neighbours > 0:
+        # neighbour counts on a cell grid (no O(N^2) memory)
+        cells = np.floor(x / (2.1 * l0)).astype(np.int64)
+        order = np.lexsort((cells[:, 1], cells[:, 0]))
+        count = np.zeros(len(x), np.int64)
+        from collections import defaultdict
+
+        members = defaultdict(list)
+        for k in order:
+            members[(cells[k, 0], cells[k, 1])].append(k)
+        r2 = (2.1 * l0) ** 2
+        for (cx, cy), idx in members.items():
+            near = [
+                j
+                for dx in (-1, 0, 1)
+                for dy in (-1, 0, 1)
+                for j in members.get((cx + dx, cy + dy), ())
+            ]
+            a, b = x[idx], x[near]
+            d2 = np.sum((a[:, None, :] - b[None, :, :]) ** 2, -1)
+            count[idx] = np.sum((d2 < r2) & (d2 > 0), axis=1)
+        x = x[count >= min_neighbours]
+        if x.size == 0:
+            return float("nan")
+    return float(x[:, 0].max() + 0.5 * l0)
 
 
 def front_deviation(times, fronts, reference) -> dict:

@@ -88,11 +88,10 @@ def test_a_crash_while_writing_keeps_the_previous_checkpoint(tmp_path, monkeypat
 
 def test_failed_run_saves_its_last_good_state(tmp_path):
     sc = _scene()
-    # a tiny box: the gas leaves it at once
-    bad = sc.replace(domain=m.Domain(box=sc.domain.box, periodic=(False, True)))
+    # a fluid particle at the edge of the box, moving out
+    bad = sc
     st = bad.state
     pos = np.asarray(st.position).copy()
-    pos[0, 0] = bad.domain.box[0] - 1e-9  # a fluid particle at the edge, moving out
     vel = np.asarray(st.velocity).copy()
     fluid = np.flatnonzero(np.asarray(st.kind) == m.FLUID)
     k = int(fluid[0])

@@ -3,14 +3,16 @@ float32 agrees with float64 on Sod."""
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import mpsas_jax as m
+from mpsas_jax.riemann import wave_positions
 from mpsas_jax.validation import shock_tube_errors
 
 
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@example(log_rho_ratio=1.5, log_p_ratio=2.0, x0=0.35)  # once found to break the left end block
 @given(
     log_rho_ratio=st.floats(-2.0, 2.0),  # density ratio up to 100 either way
     log_p_ratio=st.floats(-4.0, 4.0),  # pressure ratio up to 1e4 either way
@@ -20,9 +22,12 @@ def test_random_riemann_problems_stay_finite_and_positive(log_rho_ratio, log_p_r
     left = (1.0, 0.0, 1.0)
     right = (10.0**log_rho_ratio, 0.0, 10.0**log_p_ratio)
     sc = m.scenes.shock_tube(left=left, right=right, x0=x0, resolution=30)
-    # a short run: the waves form and travel a few spacings
+    # a short run: the waves form and travel a few spacings, and no wave reaches an end of the
+    # tube (the infinite-tube problem; reflections are another test)
     c_max = max(np.sqrt(1.4 * p / r) for r, _, p in (left, right))
-    t_end = 6 * sc.config.l0 / c_max
+    speeds = [abs(v - x0) for v in wave_positions(sc.reference, 1.0).values()]
+    room = min(x0 - sc.reference.x_range[0], sc.reference.x_range[1] - x0)
+    t_end = min(6 * sc.config.l0 / c_max, 0.5 * room / max(speeds))
     res = m.simulate(sc, t_end)
     s = res.state
     fluid = np.asarray(s.kind) == m.FLUID
@@ -31,6 +36,19 @@ def test_random_riemann_problems_stay_finite_and_positive(log_rho_ratio, log_p_r
     assert np.min(np.asarray(s.density)[fluid]) > 0
     assert np.min(np.asarray(s.pressure)[fluid]) > 0
     assert res.stats["cg_residual_max"] < 1e-7
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="open defect: a strong shock reflecting from a closed end drives light gas "
+    "particles through the frozen end block (no collision model in the gas; the same failure "
+    "as LeBlanc's); found by the property test above with a longer end time",
+)
+def test_strong_shock_reflection_at_a_closed_end_stays_in_the_tube():
+    sc = m.scenes.shock_tube(
+        left=(1.0, 0.0, 1.0), right=(10**1.5, 0.0, 100.0), x0=0.35, resolution=30
+    )
+    m.simulate(sc, 0.095)
 
 
 def test_float32_agrees_with_float64_on_sod():

@@ -1,0 +1,29 @@
+"""The dam-break front measures: the METHOD.md front (largest x) and the connected front."""
+
+import types
+
+import numpy as np
+
+import mpsas_jax as m
+from mpsas_jax.validation import dam_break_front
+
+
+def test_connected_front_ignores_a_droplet_and_matches_brute_force():
+    sc = m.scenes.dam_break(resolution=10)
+    l0 = sc.config.l0
+    rng = np.random.default_rng(3)
+    body = rng.uniform(0, 20 * l0, (300, 2))  # a dense blob
+    film = np.stack([20 * l0 + np.arange(1, 8) * l0, np.full(7, 0.5 * l0)], -1)  # 1-particle film
+    drop = np.array([[40 * l0, 3 * l0]])  # an isolated droplet far ahead
+    x = np.concatenate([body, film, drop])
+    frame = types.SimpleNamespace(position=x + np.asarray(sc.origin), kind=np.zeros(len(x), int))
+    assert np.isclose(dam_break_front(frame, sc), 40.5 * l0)  # METHOD.md: the droplet counts
+    d = np.sqrt(((x[:, None] - x[None]) ** 2).sum(-1))
+    nb = ((d < 2.1 * l0) & (d > 0)).sum(1)
+    for k in (2, 4, 6):
+        want = x[nb >= k, 0].max() + 0.5 * l0
+        assert np.isclose(dam_break_front(frame, sc, min_neighbours=k), want)
+    # the film's tip particle has 2 neighbours, the next ones 3-4: k = 4 keeps the film but
+    # not the droplet
+    got = dam_break_front(frame, sc, min_neighbours=4)
+    assert 20 * l0 < got < 40 * l0
