@@ -98,6 +98,7 @@ def make_chunk(config: Config, domain: Domain, steps: int, batched: bool = False
             return jnp.max(jnp.sum(dx * dx, -1))
 
         need = jnp.max(jax.vmap(moved2)(position, nbrs.reference_position)) > gate2
+
         # lax.map, not vmap: a vmapped cell-list build is several times slower on the CPU
         def rebuild(n):
             return jax.lax.map(lambda a: search.update(a[0], a[1]), (position, n))
