@@ -100,15 +100,7 @@ def hard_cases(names, resolution=50):
     out = {}
     for name in names:
         prob, _, _ = probs[name]
-        scene = m.scenes.shock_tube(
-            left=prob.left,
-            right=prob.right,
-            gamma=prob.gamma,
-            x0=prob.x0,
-            x_range=prob.x_range,
-            t_end=prob.t_end,
-            resolution=resolution,
-        )
+        scene = m.scenes.shock_tube_for(prob, resolution)
         t0 = time.perf_counter()
         try:
             result = m.simulate(scene, prob.t_end)

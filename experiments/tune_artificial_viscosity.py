@@ -47,17 +47,7 @@ TUNED = ("av_alpha", "av_beta", "av_alpha_min", "av_decay")
 
 
 def scene_for(name, resolution):
-    prob = standard_problems()[name][0]
-    return m.scenes.shock_tube(
-        left=prob.left,
-        right=prob.right,
-        gamma=prob.gamma,
-        x0=prob.x0,
-        x_range=prob.x_range,
-        resolution=resolution,
-        t_end=prob.t_end,
-        name=name,
-    )
+    return m.scenes.shock_tube_for(name, resolution)
 
 
 def l1_loss(scene):

@@ -118,6 +118,26 @@ def _frame(state: State) -> Frame:
     )
 
 
+def check_cg(residuals, config, dtype, on_cg_failure, state, step0=0, member=None) -> float:
+    """The worst CG residual of a chunk (``(steps,)``, or ``(batch, steps)`` for a sweep);
+    raises :class:`SimulationError` or warns when it is above ``cg_check * cg_tol``."""
+    res = np.asarray(residuals)
+    worst = float(res.max()) if res.size else 0.0
+    limit = config.cg_check * config.tolerance(dtype)
+    if worst > limit or not np.isfinite(worst):
+        where = np.unravel_index(int(np.argmax(res)), res.shape)
+        who = f"sweep member {int(where[0])}: " if res.ndim == 2 else ""
+        msg = (
+            f"{who}pressure CG did not converge at step {step0 + int(where[-1])}: relative "
+            f"residual {worst:.3e} > {limit:.1e} (cg_check * cg_tol); raise Config.cg_maxiter "
+            f"(now {config.cg_maxiter}) or loosen Config.cg_tol"
+        )
+        if on_cg_failure == "raise":
+            raise SimulationError(msg, last_good_state=state)
+        warnings.warn(msg, CGConvergenceWarning, stacklevel=3)
+    return worst
+
+
 def _check_overlaps(state, nbrs, domain, config):
     """Refuse initial particle sets with duplicate or overlapping particles."""
     from .neighbors import build_pairs
@@ -374,19 +394,7 @@ def simulate(
                     f"(t <= {float(new_state.time):.6g}); enlarge the tank/box or reduce dt.",
                     last_good_state=state,
                 )
-            res = np.asarray(out.info.cg_residual)
-            worst = float(res.max()) if res.size else 0.0
-            limit = config.cg_check * config.tolerance(dtype)
-            if worst > limit or not np.isfinite(worst):
-                k = int(np.argmax(res))
-                msg = (
-                    f"pressure CG did not converge at step {step0 + k}: relative residual "
-                    f"{worst:.3e} > {limit:.1e} (cg_check * cg_tol); raise Config.cg_maxiter "
-                    f"(now {config.cg_maxiter}) or loosen Config.cg_tol"
-                )
-                if on_cg_failure == "raise":
-                    raise SimulationError(msg, last_good_state=state)
-                warnings.warn(msg, CGConvergenceWarning, stacklevel=2)
+            worst = check_cg(out.info.cg_residual, config, dtype, on_cg_failure, state, step0)
             stats["cg_residual_max"] = max(stats["cg_residual_max"], worst)
             if taken:
                 stats["dt_min"] = min(stats["dt_min"], float(dts[dts > 0].min()))

@@ -20,7 +20,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from .rollout import neighbor_search
-from .simulate import SimulationError, check_params, compiled_chunk
+from .simulate import SimulationError, check_cg, check_params, compiled_chunk
 from .state import FLUID, Params
 
 __all__ = ["sweep", "SweepResult", "stack_params"]
@@ -140,9 +140,7 @@ def sweep(
     Every member's result equals the one-by-one :func:`mpsas_jax.simulate` run to round-off
     (``tests/test_sweep.py``).
     """
-    import warnings
-
-    from .simulate import CGConvergenceWarning, _default_dtype
+    from .simulate import _default_dtype
 
     if on_cg_failure not in ("raise", "warn"):
         raise ValueError(f"on_cg_failure must be 'raise' or 'warn', got {on_cg_failure!r}")
@@ -194,7 +192,6 @@ def sweep(
     chunk, stats["compile_time_s"] = compiled((state, nbrs, params, t_end_arr))
     t0 = _time.perf_counter()
     loop_compile = 0.0
-    limit = config.cg_check * config.tolerance(dtype)
     while np.min(np.asarray(state.time)) < t_end and stats["steps"].max() < max_steps:
         new_state, new_nbrs, out = chunk(state, nbrs, params, t_end_arr)
         if bool(np.any(np.asarray(out.overflow))):
@@ -226,17 +223,7 @@ def sweep(
                 "enlarge the box or reduce dt",
                 last_good_state=state,
             )
-        res = np.asarray(out.info.cg_residual)
-        worst = float(res.max()) if res.size else 0.0
-        if worst > limit or not np.isfinite(worst):
-            k = int(np.argmax(res.max(-1)))
-            msg = (
-                f"sweep member {k}: pressure CG did not converge (relative residual "
-                f"{worst:.3e} > {limit:.1e}); raise Config.cg_maxiter or loosen Config.cg_tol"
-            )
-            if on_cg_failure == "raise":
-                raise SimulationError(msg, last_good_state=state)
-            warnings.warn(msg, CGConvergenceWarning, stacklevel=2)
+        worst = check_cg(out.info.cg_residual, config, dtype, on_cg_failure, state)
         stats["cg_residual_max"] = max(stats["cg_residual_max"], worst)
         taken = np.sum(np.asarray(out.info.dt) > 0, axis=-1)
         if not taken.any():

@@ -73,6 +73,8 @@ def test_vmap_and_jit_of_simulate_equal_host_runs():
     def final_density(a):
         return m.simulate(sc, 0.04, params=sc.params.replace(av_alpha=a)).state.density
 
+    # the pure rollout and the host driver run the same steps; only fusion and reduction order
+    # may differ, so they agree to round-off (bounded at 1e-12)
     batched = jax.vmap(final_density)(jnp.asarray(alphas))
     jitted = jax.jit(final_density)(1.0)
     for k, a in enumerate(alphas):

@@ -58,15 +58,7 @@ HARD = {
 @pytest.mark.parametrize("name", list(HARD))
 def test_hard_case_stays_stable(name):
     prob, _, _ = riemann.standard_problems()[name]
-    scene = m.scenes.shock_tube(
-        left=prob.left,
-        right=prob.right,
-        gamma=prob.gamma,
-        x0=prob.x0,
-        x_range=prob.x_range,
-        t_end=prob.t_end,
-        resolution=50,
-    )
+    scene = m.scenes.shock_tube_for(prob, 50)
     result = m.simulate(scene, prob.t_end)
     st = result.state
     f = np.asarray(st.kind) == m.FLUID

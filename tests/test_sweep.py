@@ -18,6 +18,8 @@ def test_sweep_equals_one_by_one_runs():
     betas = np.array([1.0, 2.0, 2.0, 3.0])
     res = m.sweep(sc, 0.05, sc.params.replace(av_alpha=alphas, av_beta=betas))
     assert res.stats["batch"] == 4
+    # The same arithmetic per member; vmap may only change XLA's fusion and reduction order, so
+    # agreement is to round-off (measured: <= 2e-16), bounded here at 1e-12.
     for k in range(4):
         one = m.simulate(sc, 0.05, params=sc.params.replace(av_alpha=alphas[k], av_beta=betas[k]))
         assert res.stats["steps"][k] == one.stats["steps"]
@@ -36,6 +38,9 @@ def test_sweep_reallocates_for_the_whole_batch():
     alphas = np.array([0.5, 1.5])
     res = m.sweep(tight, 0.06, tight.params.replace(av_alpha=alphas))
     assert res.stats["reallocations"] >= 1
+    # The lists hold the same pairs but a different number of padding slots (capacity), which
+    # changes the reduction tree by a few ulps that the compressing run then amplifies
+    # (measured: 4e-15), so the bound is looser than the 1e-12 of equal-capacity runs.
     for k, a in enumerate(alphas):
         one = m.simulate(ample, 0.06, params=ample.params.replace(av_alpha=a))
         assert one.stats["reallocations"] == 0

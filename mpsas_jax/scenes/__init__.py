@@ -5,6 +5,7 @@ from __future__ import annotations
 from .base import Scene as Scene
 from .base import make_state as make_state
 from .gas import shock_tube as shock_tube
+from .gas import shock_tube_for as shock_tube_for
 from .liquid import DamBreakReference as DamBreakReference
 from .liquid import HydrostaticReference as HydrostaticReference
 from .liquid import dam_break as dam_break

@@ -12,7 +12,7 @@ from ..riemann import RiemannProblem
 from ..state import FLUID, WALL, Params
 from .base import Scene, make_state
 
-__all__ = ["shock_tube"]
+__all__ = ["shock_tube", "shock_tube_for"]
 
 
 def shock_tube(
@@ -127,4 +127,32 @@ def shock_tube(
             resolution=int(resolution),
             rows=int(rows),
         ),
+    )
+
+
+def shock_tube_for(problem, resolution: int = 100, **options) -> Scene:
+    """The shock-tube scene of a :class:`~mpsas_jax.riemann.RiemannProblem`, or of the name of
+    one in ``data/riemann_problems.csv`` (see :func:`mpsas_jax.riemann.standard_problems`).
+
+    ``options`` go to :func:`shock_tube` (``rows``, ``wall_layers``, ``heat_conduction``...).
+    """
+    if isinstance(problem, str):
+        from ..riemann import standard_problems
+
+        probs = standard_problems()
+        if problem not in probs:
+            raise ValueError(
+                f"unknown Riemann problem {problem!r}; valid names are {sorted(probs)}"
+            )
+        problem = probs[problem][0]
+        options.setdefault("name", problem.name)
+    return shock_tube(
+        left=problem.left,
+        right=problem.right,
+        gamma=problem.gamma,
+        x0=problem.x0,
+        x_range=problem.x_range,
+        t_end=problem.t_end,
+        resolution=resolution,
+        **options,
     )
