@@ -29,7 +29,16 @@ __all__ = ["save_checkpoint", "load_checkpoint", "fingerprint", "CHECKPOINT_NAME
 
 CHECKPOINT_NAME = "checkpoint.npz"
 _STATE_FIELDS = [f.name for f in dataclasses.fields(State)]
-_COUNTERS = ("steps", "chunks", "reallocations", "cg_residual_max", "dt_min", "dt_max")
+_COUNTERS = (
+    "steps",
+    "chunks",
+    "reallocations",
+    "cg_residual_max",
+    "cg_iterations",
+    "cg_iterations_max",
+    "dt_min",
+    "dt_max",
+)
 
 
 def fingerprint(scene, params, dtype, t_end, chunk_steps) -> str:

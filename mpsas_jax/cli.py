@@ -205,7 +205,8 @@ def _run(args) -> int:
     s = result.stats
     print(
         f"mpsas: {s['steps']} steps in {s['wall_time_s']:.1f} s (+{s['compile_time_s']:.1f} s "
-        f"compile), worst CG residual {s['cg_residual_max']:.1e}; wrote {out}/",
+        f"compile), {s['cg_iterations_per_step']:.1f} CG iterations per step, worst CG residual "
+        f"{s['cg_residual_max']:.1e}; wrote {out}/",
         flush=True,
     )
     if "errors" in summary:

@@ -14,8 +14,10 @@ pressure Poisson equation. Written as ``A x = b`` with
 (``f`` the per-particle include factor) the operator is symmetric by construction, and positive
 definite whenever some ``kappa_i > 0`` or some particle is held at the Dirichlet value ``p = 0``
 (free surface). Dirichlet and excluded rows are identity rows with ``b_i = 0``. It is solved with
-``jax.scipy.sparse.linalg.cg`` with a Jacobi preconditioner and a warm start; since that routine
-reports no convergence flag, :func:`solve` returns the true relative residual ``|b - Ax|/|b|``.
+a Jacobi-preconditioned conjugate-gradient loop with a warm start, wrapped in
+``lax.custom_linear_solve`` so that its derivative is an implicit (adjoint) solve, as in
+``jax.scipy.sparse.linalg.cg``; unlike that routine it also reports the iteration count, and
+:func:`solve` returns the true relative residual ``|b - Ax|/|b|``.
 """
 
 from __future__ import annotations
@@ -26,9 +28,8 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.scipy.sparse.linalg import cg
 
-__all__ = ["PressureSystem", "solve", "assemble_dense"]
+__all__ = ["PressureSystem", "solve", "pcg", "assemble_dense"]
 
 
 @jax.tree_util.register_dataclass
@@ -62,25 +63,71 @@ class PressureSystem:
         return self.active * d + (1.0 - self.active)
 
 
+def _pcg_loop(matvec, b, x0, *, tol, atol, maxiter, precond):
+    """Preconditioned CG (Hestenes & Stiefel 1952) from ``x0``; stops when ``|r| <=
+    max(tol |b|, atol)`` or after ``maxiter`` iterations. Returns ``(x, iterations)``."""
+    bs = jnp.vdot(b, b)
+    stop2 = jnp.maximum(tol**2 * bs, atol**2)
+    r0 = b - matvec(x0)
+    z0 = precond(r0)
+    carry = (x0, r0, z0, jnp.vdot(r0, z0), jnp.asarray(0, jnp.int32))
+
+    def cond(c):
+        _, r, _, _, k = c
+        return (jnp.vdot(r, r) > stop2) & (k < maxiter)
+
+    def body(c):
+        x, r, p, gamma, k = c
+        ap = matvec(p)
+        alpha = gamma / jnp.vdot(p, ap)
+        x = x + alpha * p
+        r = r - alpha * ap
+        z = precond(r)
+        gamma_new = jnp.vdot(r, z)
+        p = z + (gamma_new / gamma) * p
+        return x, r, p, gamma_new, k + 1
+
+    x, *_, k = jax.lax.while_loop(cond, body, carry)
+    return x, k
+
+
+def pcg(matvec, b, x0, *, tol: float, atol: float, maxiter: int, precond):
+    """Solve the symmetric positive-definite system ``matvec(x) = b`` by preconditioned CG.
+
+    Returns ``(x, iterations)``. The derivative of ``x`` with respect to everything ``matvec``
+    and ``b`` depend on is the implicit one, ``A dx = db - dA x``, taken by a second CG solve
+    (``lax.custom_linear_solve`` with ``symmetric=True``); ``x0`` and the preconditioner carry
+    no derivative. ``iterations`` is an integer diagnostic.
+    """
+    x0 = jax.lax.stop_gradient(x0)
+
+    def run(mv, rhs):
+        return _pcg_loop(mv, rhs, x0, tol=tol, atol=atol, maxiter=maxiter, precond=precond)
+
+    return jax.lax.custom_linear_solve(
+        matvec, b, solve=run, transpose_solve=run, symmetric=True, has_aux=True
+    )
+
+
 def solve(system: PressureSystem, x0, *, tol: float, maxiter: int):
     """Jacobi-preconditioned CG from the warm start ``x0``.
 
-    Returns ``(x, residual)`` with ``residual = |b - A x| / |b|`` (0 when ``b = 0``). The
-    derivative of ``x`` is an implicit (adjoint) CG solve (``lax.custom_linear_solve`` inside
-    ``jax.scipy.sparse.linalg.cg``), accurate only when both solves converge.
+    Returns ``(x, residual, iterations)`` with ``residual = |b - A x| / |b|`` (0 when
+    ``b = 0``). The derivative of ``x`` is an implicit (adjoint) CG solve, accurate only when
+    both solves converge.
     """
     inv_diag = 1.0 / system.diagonal()
     x0 = x0 * system.active
-    x, _ = cg(
+    x, iterations = pcg(
         system.matvec,
         system.rhs,
-        x0=x0,
+        x0,
         tol=tol,
         # a floor far below any primal threshold: the tangent and adjoint solves reuse this
         # routine, and a zero right-hand side with atol = 0 would iterate into 0/0
         atol=float(np.finfo(system.rhs.dtype).tiny ** 0.25),
         maxiter=maxiter,
-        M=lambda r: inv_diag * r,
+        precond=lambda r: inv_diag * r,
     )
     # a diagnostic only: computed on stopped values, so that no tangent of |r| (undefined at
     # r = 0) is ever formed
@@ -89,7 +136,7 @@ def solve(system: PressureSystem, x0, *, tol: float, maxiter: int):
     bnorm = jnp.linalg.norm(sys_c.rhs)
     rnorm = jnp.linalg.norm(res)
     residual = jnp.where(bnorm > 0, rnorm / jnp.where(bnorm > 0, bnorm, 1.0), rnorm)
-    return x, residual
+    return x, residual, jax.lax.stop_gradient(iterations)
 
 
 def assemble_dense(system: PressureSystem):

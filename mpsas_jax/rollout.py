@@ -89,6 +89,7 @@ def make_chunk(config: Config, domain: Domain, steps: int, batched: bool = False
         info = StepInfo(
             dt=jnp.where(running, info.dt, 0.0),
             cg_residual=jnp.where(running, info.cg_residual, 0.0),
+            cg_iterations=jnp.where(running, info.cg_iterations, 0),
         )
         return state, overflow, escaped, info
 

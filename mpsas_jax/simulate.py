@@ -69,8 +69,9 @@ class Result:
     Attributes:
       state: final :class:`~mpsas_jax.state.State`.
       stats: ``steps``, ``chunks``, ``reallocations``, ``neighbor_capacity``, ``cg_residual_max``,
-        ``dt_min``, ``dt_max``, ``compile_time_s``, ``wall_time_s`` (run time without compile),
-        ``particle_steps_per_s``.
+        ``cg_iterations`` (total), ``cg_iterations_max`` (one step's worst),
+        ``cg_iterations_per_step``, ``dt_min``, ``dt_max``, ``compile_time_s``,
+        ``wall_time_s`` (run time without compile), ``particle_steps_per_s``.
       frames: snapshots recorded every ``save_every`` of simulated time (plus the first and last).
       scene: the scene that was run; params: the params used.
     """
@@ -328,6 +329,8 @@ def simulate(
         chunks=0,
         reallocations=0,
         cg_residual_max=0.0,
+        cg_iterations=0,
+        cg_iterations_max=0,
         dt_min=float("inf"),
         dt_max=0.0,
         compile_time_s=0.0,
@@ -396,6 +399,9 @@ def simulate(
                 )
             worst = check_cg(out.info.cg_residual, config, dtype, on_cg_failure, state, step0)
             stats["cg_residual_max"] = max(stats["cg_residual_max"], worst)
+            its = np.asarray(out.info.cg_iterations)[dts > 0]
+            stats["cg_iterations"] += int(its.sum())
+            stats["cg_iterations_max"] = max(stats["cg_iterations_max"], int(its.max(initial=0)))
             if taken:
                 stats["dt_min"] = min(stats["dt_min"], float(dts[dts > 0].min()))
                 stats["dt_max"] = max(stats["dt_max"], float(dts.max()))
@@ -418,8 +424,15 @@ def simulate(
                 while next_save <= t_now + 1e-12 * t_end:
                     next_save += save_every
             if bar is not None:
+                elapsed = _time.perf_counter() - t_start - stats["compile_time_s"]
                 bar.n = min(t_now, t_end)
-                bar.set_postfix(steps=stats["steps"], cg_res=f"{worst:.1e}", refresh=False)
+                bar.set_postfix(
+                    steps=stats["steps"],
+                    steps_per_s=f"{stats['steps'] / max(elapsed, 1e-9):.3g}",
+                    cg_it=f"{its.mean() if its.size else 0:.1f}",
+                    cg_res=f"{worst:.1e}",
+                    refresh=False,
+                )
                 bar.refresh()
     except SimulationError as err:
         if checkpoint_dir is not None and err.last_good_state is not None:
@@ -436,6 +449,7 @@ def simulate(
     stats["neighbor_capacity"] = int(nbrs.idx.shape[-1])
     stats["num_particles"] = int(state.position.shape[0])
     stats["num_fluid"] = int(np.sum(np.asarray(state.kind) == FLUID))
+    stats["cg_iterations_per_step"] = stats["cg_iterations"] / max(stats["steps"], 1)
     stats["particle_steps_per_s"] = (
         stats["num_particles"] * stats["steps"] / max(stats["wall_time_s"], 1e-12)
     )

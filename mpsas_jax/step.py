@@ -71,10 +71,11 @@ class Context:
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class StepInfo:
-    """Diagnostics of one step: ``dt`` taken and the CG relative residual."""
+    """Diagnostics of one step: ``dt`` taken, the CG relative residual and iteration count."""
 
     dt: Any
     cg_residual: Any
+    cg_iterations: Any
 
 
 def stable_dt(config: Config, state: State, params: Params):
@@ -210,7 +211,7 @@ def make_step(config: Config, domain: Domain):
             system = PressureSystem(
                 j=pairs.j, coupling=coupling, kappa=kappa, active=active, rhs=rhs * active
             )
-            p_new, residual = solve(
+            p_new, residual, iterations = solve(
                 system, ctx.p, tol=config.tolerance(rhs.dtype), maxiter=config.cg_maxiter
             )
 
@@ -241,6 +242,6 @@ def make_step(config: Config, domain: Domain):
         for e in effects:
             with jax.named_scope(type(e).__name__):
                 new = e.update_state(ctx, new)
-        return new, StepInfo(dt=dt, cg_residual=residual)
+        return new, StepInfo(dt=dt, cg_residual=residual, cg_iterations=iterations)
 
     return step

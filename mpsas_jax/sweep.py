@@ -34,7 +34,8 @@ class SweepResult:
       state: the final :class:`~mpsas_jax.state.State` of every member, batch axis first.
       params: the ``(B, ...)`` params that were run.
       stats: ``batch``, ``steps`` (per member), ``chunks``, ``reallocations``,
-        ``neighbor_capacity``, ``cg_residual_max``, ``compile_time_s``, ``wall_time_s``,
+        ``neighbor_capacity``, ``cg_residual_max``, ``cg_iterations`` and
+        ``cg_iterations_per_step`` (per member), ``compile_time_s``, ``wall_time_s``,
         ``devices``, ``simulations_per_s``.
     """
 
@@ -185,6 +186,7 @@ def sweep(
         chunks=0,
         reallocations=0,
         cg_residual_max=0.0,
+        cg_iterations=np.zeros(b, np.int64),
         compile_time_s=0.0,
         wall_time_s=0.0,
         devices=[str(d) for d in devices],
@@ -231,11 +233,16 @@ def sweep(
                 "the sweep made no progress (time step underflow)", last_good_state=state
             )
         stats["steps"] += taken
+        stats["cg_iterations"] += np.asarray(out.info.cg_iterations).sum(-1)
         stats["chunks"] += 1
         state, nbrs = new_state, new_nbrs
     jax.block_until_ready(state)
     stats["wall_time_s"] = _time.perf_counter() - t0 - loop_compile  # compile excluded
+    stats["cg_iterations_per_step"] = (
+        stats["cg_iterations"] / np.maximum(stats["steps"], 1)
+    ).tolist()
     stats["steps"] = stats["steps"].tolist()
+    stats["cg_iterations"] = stats["cg_iterations"].tolist()
     stats["neighbor_capacity"] = int(nbrs.idx.shape[-1])
     stats["num_particles"] = int(state.position.shape[1])
     stats["num_fluid"] = int(np.sum(np.asarray(scene.state.kind) == FLUID))

@@ -1,5 +1,6 @@
 """The matrix-free pressure operator: symmetry, definiteness, CG against a dense solve."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -9,7 +10,7 @@ from helpers import lattice, pairs_for
 import mpsas_jax as m
 from mpsas_jax import lattice_constants
 from mpsas_jax import operators as ops
-from mpsas_jax.pressure import PressureSystem, assemble_dense, solve
+from mpsas_jax.pressure import PressureSystem, assemble_dense, pcg, solve
 
 
 def _system(dtype, kappa_value=0.0, dirichlet_top=True, seed=0):
@@ -55,7 +56,7 @@ def test_cg_matches_dense_solve(kappa, dirichlet, dtype):
     A = np.asarray(assemble_dense(sys_), np.float64)
     exact = np.linalg.solve(A, np.asarray(sys_.rhs, np.float64))
     tol = tol_for(dtype, 1e-10, 1e-5)
-    x, res = solve(sys_, jnp.zeros_like(sys_.rhs), tol=tol, maxiter=1000)
+    x, res, _ = solve(sys_, jnp.zeros_like(sys_.rhs), tol=tol, maxiter=1000)
     assert float(res) <= 10 * tol
     np.testing.assert_allclose(
         x, exact, rtol=0, atol=tol_for(dtype, 1e-8, 2e-3) * np.abs(exact).max()
@@ -65,15 +66,63 @@ def test_cg_matches_dense_solve(kappa, dirichlet, dtype):
 
 def test_warm_start_from_solution_converges_immediately():
     sys_, _ = _system(np.float64, 0.5, True)
-    x, _ = solve(sys_, jnp.zeros_like(sys_.rhs), tol=1e-12, maxiter=1000)
-    x2, res = solve(sys_, x, tol=1e-10, maxiter=1)
+    x, _, _ = solve(sys_, jnp.zeros_like(sys_.rhs), tol=1e-12, maxiter=1000)
+    x2, res, it2 = solve(sys_, x, tol=1e-10, maxiter=1)
     assert float(res) < 1e-10
+    assert int(it2) == 0  # the warm start already meets the tolerance: no iteration is spent
 
 
 def test_residual_reports_nonconvergence():
     sys_, _ = _system(np.float64, 0.0, True)
-    _, res = solve(sys_, jnp.zeros_like(sys_.rhs), tol=1e-12, maxiter=2)
+    _, res, it = solve(sys_, jnp.zeros_like(sys_.rhs), tol=1e-12, maxiter=2)
     assert float(res) > 1e-3
+    assert int(it) == 2  # stopped by maxiter
+
+
+def test_iteration_count_is_bounded_by_the_number_of_distinct_eigenvalues():
+    """Exact-arithmetic CG ends in at most n iterations; a diagonal system with 3 distinct
+    values takes exactly 3 (unpreconditioned), and Jacobi makes it 1."""
+    d = jnp.asarray([1.0, 2.0, 2.0, 5.0, 5.0, 5.0])
+    b = jnp.arange(1.0, 7.0)
+    x, it = pcg(
+        lambda v: d * v, b, jnp.zeros(6), tol=1e-12, atol=0.0, maxiter=50, precond=lambda r: r
+    )
+    np.testing.assert_allclose(x, b / d, rtol=1e-12)
+    assert int(it) == 3
+    _, it_j = pcg(
+        lambda v: d * v, b, jnp.zeros(6), tol=1e-12, atol=0.0, maxiter=50, precond=lambda r: r / d
+    )
+    assert int(it_j) == 1
+
+
+def test_pcg_derivative_is_the_implicit_one():
+    """d/dtheta of A(theta)^-1 b(theta) equals -A^-1 (dA x - db), from a dense solve."""
+    rng = np.random.default_rng(0)
+    q = rng.normal(size=(8, 8))
+    a0 = q @ q.T + 8 * np.eye(8)
+    a1 = np.diag(rng.uniform(1, 2, 8))
+    b0, b1 = rng.normal(size=8), rng.normal(size=8)
+
+    def f(theta):
+        a = jnp.asarray(a0) + theta * jnp.asarray(a1)
+        b = jnp.asarray(b0) + theta * jnp.asarray(b1)
+        x, _ = pcg(
+            lambda v: a @ v,
+            b,
+            jnp.zeros(8),
+            tol=1e-13,
+            atol=0.0,
+            maxiter=100,
+            precond=lambda r: r / jnp.diag(a),
+        )
+        return jnp.sum(x**2)
+
+    theta = 0.3
+    a = a0 + theta * a1
+    x = np.linalg.solve(a, b0 + theta * b1)
+    dx = np.linalg.solve(a, b1 - a1 @ x)
+    np.testing.assert_allclose(jax.grad(f)(theta), 2 * x @ dx, rtol=1e-9)
+    np.testing.assert_allclose(jax.jvp(f, (theta,), (1.0,))[1], 2 * x @ dx, rtol=1e-9)
 
 
 def test_simulate_raises_or_warns_on_unconverged_cg():

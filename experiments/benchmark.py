@@ -1,0 +1,350 @@
+"""Performance benchmark: particle-steps per second against N, the time of a step split into its
+parts, CG iterations, compile time, peak memory, and the CG matrix-vector product against this
+machine's memory bandwidth (issue 6).
+
+    python experiments/benchmark.py            # the full study (about 15 minutes on 2 cores)
+    python experiments/benchmark.py --quick    # small sizes only (a smoke run)
+
+Writes ``benchmark.json`` and ``benchmark.png`` next to this file (``benchmark_quick.*`` with
+``--quick``). Every size runs in its own subprocess, so that its peak resident memory and its
+compile time are its own. It runs unchanged on a GPU and records the device's name.
+
+What is measured, per scene and size:
+
+* ``particle_steps_per_s``: ``N * steps / wall`` of a host-driven run (:func:`simulate`) after
+  a warm-up run of the same shape (compile excluded, reported separately as ``compile_s``).
+* ``split``: separately jitted pieces timed on the scene's state: one full step
+  (``step_s``), the same step with ``cg_maxiter = 0`` (``step_without_cg_s``; the difference
+  is the CG iterations, ``cg_s``) and one forced neighbour-list rebuild (``rebuild_s``).
+* ``matvec``: one CG matrix-vector product on the scene's own neighbour list, timed in a
+  ``fori_loop`` of repeats; the bytes it must move (neighbour indices, couplings, and four
+  ``N``-vectors) over its time, against a large array copy timed in the same process.
+* ``peak_rss_mb`` (the subprocess's maximum resident set) and XLA's own memory analysis of
+  the compiled chunk.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+# scene -> list of (label, builder kwargs); N grows about 4x per level
+SIZES = {
+    "dam_break": [
+        dict(resolution=20),  # 1.9k particles
+        dict(resolution=40),  # 5.3k
+        dict(resolution=80),  # 17k
+        dict(resolution=160),  # 61k
+    ],
+    "shock_tube": [
+        dict(resolution=100, rows=12),  # 1.3k
+        dict(resolution=400, rows=12),  # 4.9k
+        dict(resolution=400, rows=48),  # 20k
+        dict(resolution=1600, rows=48),  # 78k
+    ],
+}
+QUICK = {"dam_break": SIZES["dam_break"][:2], "shock_tube": SIZES["shock_tube"][:2]}
+
+
+def device_info():
+    import jax
+
+    dev = jax.devices()[0]
+    info = dict(
+        platform=dev.platform,
+        device_kind=dev.device_kind,
+        device_count=jax.device_count(),
+        cpu_count=os.cpu_count(),
+        python=platform.python_version(),
+        jax=jax.__version__,
+    )
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                info["cpu_model"] = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        info["cpu_model"] = platform.processor()
+    return info
+
+
+def _median_time(fn, *args, repeats=5):
+    import jax
+
+    jax.block_until_ready(fn(*args))  # compile and warm
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        times.append(time.perf_counter() - t0)
+    times.sort()
+    return times[len(times) // 2]
+
+
+def copy_bandwidth(mbytes=512):
+    """Bytes per second of a jitted out-of-place copy-and-scale of a large float64 array (one
+    read and one write per element)."""
+    import jax
+    import jax.numpy as jnp
+
+    n = mbytes * 2**20 // 8
+    a = jnp.arange(n, dtype=jnp.float64)
+    f = jax.jit(lambda x: x * 1.000001)
+    t = _median_time(f, a, repeats=7)
+    return 2 * n * 8 / t
+
+
+def one(scene_name, kwargs, steps):
+    """The measurements for one scene and size (runs in a subprocess)."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import jax.numpy as jnp
+    import numpy as np
+
+    import mpsas_jax as m
+    from mpsas_jax.neighbors import build_pairs
+    from mpsas_jax.pressure import PressureSystem
+    from mpsas_jax.rollout import neighbor_search
+    from mpsas_jax.simulate import compiled_chunk
+    from mpsas_jax.step import make_step
+
+    scene = getattr(m.scenes, scene_name)(**kwargs)
+    n = int(scene.state.position.shape[0])
+    chunk = min(steps, scene.config.chunk_steps)
+    t_big = 1e3 * float(scene.t_end)  # never reached: the run is cut by max_steps
+    warm = m.simulate(scene, t_big, max_steps=chunk, chunk_steps=chunk)
+    res = m.simulate(scene, t_big, max_steps=steps, chunk_steps=chunk)
+    st = res.stats
+    out = dict(
+        scene=scene_name,
+        options=kwargs,
+        num_particles=n,
+        num_fluid=st["num_fluid"],
+        steps=st["steps"],
+        wall_s=st["wall_time_s"],
+        compile_s=warm.stats["compile_time_s"],
+        particle_steps_per_s=st["particle_steps_per_s"],
+        cg_iterations_per_step=st["cg_iterations_per_step"],
+        cg_iterations_max=st["cg_iterations_max"],
+        neighbor_capacity=st["neighbor_capacity"],
+        reallocations=st["reallocations"],
+    )
+
+    # XLA's memory analysis of the compiled chunk
+    config, domain = scene.config, scene.domain
+    search = neighbor_search(config, domain)
+    state = res.state
+    nbrs = search.allocate(state.position)
+    args = (state, nbrs, scene.params, jnp.asarray(t_big, state.position.dtype))
+    compiled, _ = compiled_chunk(config, domain, chunk, args)
+    try:
+        ma = compiled.memory_analysis()
+        out["xla_memory_mb"] = dict(
+            arguments=ma.argument_size_in_bytes / 2**20,
+            outputs=ma.output_size_in_bytes / 2**20,
+            temporaries=ma.temp_size_in_bytes / 2**20,
+        )
+    except Exception as err:  # not every backend reports it
+        out["xla_memory_mb"] = str(err)
+
+    # the split of one step
+    dt = jnp.asarray(0.5 * st["dt_min"], state.position.dtype)
+    step = jax.jit(make_step(config, domain))
+    step0 = jax.jit(make_step(config.replace(cg_maxiter=0), domain))
+    t_step = _median_time(step, state, nbrs.idx, scene.params, dt)
+    t_step0 = _median_time(step0, state, nbrs.idx, scene.params, dt)
+    moved = state.position + jnp.asarray([search.skin, 0.0], state.position.dtype)
+    stale = nbrs.set(reference_position=moved) if hasattr(nbrs, "set") else None
+    if stale is None:
+        import dataclasses
+
+        stale = dataclasses.replace(nbrs, reference_position=moved)
+    rebuild = jax.jit(search.update)
+    t_rebuild = _median_time(rebuild, state.position, stale)
+    per_step_chunk = st["wall_time_s"] / max(st["steps"], 1)
+    out["split"] = dict(
+        chunk_per_step_s=per_step_chunk,
+        step_s=t_step,
+        step_without_cg_s=t_step0,
+        cg_s=max(t_step - t_step0, 0.0),
+        rebuild_s=t_rebuild,
+    )
+
+    # the CG matrix-vector product on this neighbour list, against the copy bandwidth
+    pairs = build_pairs(state.position, nbrs.idx, domain)
+    re = config.cutoff
+    r = jnp.sqrt(jnp.where(pairs.valid, pairs.r2, 1.0))
+    w = jnp.where(pairs.valid & (r < re), re / r - 1.0, 0.0)
+    k = int(nbrs.idx.shape[-1])
+    system = PressureSystem(
+        j=pairs.j,
+        coupling=w,
+        kappa=jnp.full((n,), 1e-3),
+        active=jnp.ones((n,)),
+        rhs=jnp.ones((n,)),
+    )
+    reps = 50
+
+    @jax.jit
+    def many(sys_, x):
+        return jax.lax.fori_loop(0, reps, lambda i, v: 1e-3 * sys_.matvec(v), x)
+
+    t_mv = _median_time(many, system, jnp.ones((n,))) / reps
+    idx_bytes = np.dtype(pairs.j.dtype).itemsize
+    bytes_mv = n * k * (idx_bytes + 8) + 4 * n * 8
+    bw = copy_bandwidth()
+    out["matvec"] = dict(
+        neighbor_slots=k,
+        bytes=int(bytes_mv),
+        time_s=t_mv,
+        bytes_per_s=bytes_mv / t_mv,
+        copy_bytes_per_s=bw,
+        fraction_of_copy_bandwidth=bytes_mv / t_mv / bw,
+    )
+    out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return out
+
+
+def dam_break_like_pysph():
+    """PySPH's 2D dam break set-up (a = 1 m column of height 2 m, spacing 0.03 m) to t = 0.7 s,
+    then on to t = 1.4 s (past the impact on the far wall)."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import numpy as np
+
+    import mpsas_jax as m
+    from mpsas_jax import validation as val
+
+    scene = m.scenes.dam_break(column=(1.0, 2.0), tank=(4.0, 3.0), resolution=33)
+    m.simulate(scene, 0.01)  # compile
+    out = {}
+    for t_end in (0.7, 1.4):
+        res = m.simulate(scene, t_end, save_every=0.02)
+        times = np.array([f.time for f in res.frames])
+        fr = np.array([val.dam_break_front(f, scene) for f in res.frames])
+        frc = np.array([val.dam_break_front(f, scene, min_neighbours=4) for f in res.frames])
+        st = res.stats
+        out[f"t{t_end}"] = dict(
+            t_end=t_end,
+            spacing_m=scene.config.l0,
+            num_particles=st["num_particles"],
+            num_fluid=st["num_fluid"],
+            steps=st["steps"],
+            wall_s=st["wall_time_s"],
+            compile_s=st["compile_time_s"],
+            particle_steps_per_s=st["particle_steps_per_s"],
+            cg_iterations_per_step=st["cg_iterations_per_step"],
+            front_deviation=val.front_deviation(times, fr, scene.reference)[
+                "mean_relative_deviation"
+            ],
+            front_deviation_connected=val.front_deviation(times, frc, scene.reference)[
+                "mean_relative_deviation"
+            ],
+        )
+    return out
+
+
+def _subprocess(args):
+    cmd = [sys.executable, __file__, *args]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        return {"error": proc.stderr[-2000:]}
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def plot(data, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    for name, rows in data["throughput"].items():
+        rows = [r for r in rows if "error" not in r]
+        n = [r["num_particles"] for r in rows]
+        axes[0].loglog(n, [r["particle_steps_per_s"] for r in rows], "o-", label=name)
+        axes[1].semilogx(
+            n,
+            [1e6 * r["wall_s"] / (r["steps"] * r["num_particles"]) for r in rows],
+            "o-",
+            label=name,
+        )
+        axes[2].semilogx(
+            n, [r["matvec"]["fraction_of_copy_bandwidth"] for r in rows], "o-", label=name
+        )
+    dev = data["device"]
+    axes[0].set(
+        xlabel="particles N",
+        ylabel="particle-steps / s",
+        title=f"throughput ({dev.get('cpu_model', dev['device_kind'])[:40]})",
+    )
+    axes[1].set(xlabel="particles N", ylabel="µs per particle-step", title="per-particle cost")
+    axes[2].axhline(0.25, color="k", ls=":", label="target 25%")
+    axes[2].set(
+        xlabel="particles N",
+        ylabel="matvec bytes/s ÷ copy bytes/s",
+        title="CG matvec vs copy bandwidth",
+        ylim=(0, None),
+    )
+    for ax in axes:
+        ax.grid(alpha=0.3, which="both")
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="the two smallest sizes only")
+    ap.add_argument("--steps", type=int, default=30, help="timed steps per size")
+    ap.add_argument("--one", nargs=2, metavar=("SCENE", "KWARGS_JSON"), help=argparse.SUPPRESS)
+    ap.add_argument("--pysph", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.one:
+        print(json.dumps(one(args.one[0], json.loads(args.one[1]), args.steps)))
+        return
+    if args.pysph:
+        print(json.dumps(dam_break_like_pysph()))
+        return
+    sizes = QUICK if args.quick else SIZES
+    data = dict(device=device_info(), steps=args.steps, throughput={})
+    for name, levels in sizes.items():
+        data["throughput"][name] = []
+        for kw in levels:
+            t0 = time.perf_counter()
+            row = _subprocess(["--one", name, json.dumps(kw), "--steps", str(args.steps)])
+            data["throughput"][name].append(row)
+            print(
+                f"{name} {kw}: "
+                + (
+                    row["error"][-300:]
+                    if "error" in row
+                    else f"N={row['num_particles']} {row['particle_steps_per_s']:.3g} "
+                    f"particle-steps/s, {row['cg_iterations_per_step']:.1f} CG it/step, "
+                    f"matvec {row['matvec']['fraction_of_copy_bandwidth']:.2f} of copy bw"
+                )
+                + f" ({time.perf_counter() - t0:.0f} s)",
+                flush=True,
+            )
+    if not args.quick:
+        data["pysph_dam_break"] = _subprocess(["--pysph"])
+        print("PySPH-like dam break:", data["pysph_dam_break"], flush=True)
+    stem = "benchmark_quick" if args.quick else "benchmark"
+    (HERE / f"{stem}.json").write_text(json.dumps(data, indent=2))
+    plot(data, HERE / f"{stem}.png")
+    print(f"wrote {HERE / (stem + '.json')} and .png")
+
+
+if __name__ == "__main__":
+    main()
