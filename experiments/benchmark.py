@@ -14,11 +14,15 @@ What is measured, per scene and size:
 * ``particle_steps_per_s``: ``N * steps / wall`` of a host-driven run (:func:`simulate`) after
   a warm-up run of the same shape (compile excluded, reported separately as ``compile_s``).
 * ``split``: separately jitted pieces timed on the scene's state: one full step
-  (``step_s``), the same step with ``cg_maxiter = 0`` (``step_without_cg_s``; the difference
-  is the CG iterations, ``cg_s``) and one forced neighbour-list rebuild (``rebuild_s``).
+  (``step_s``, taking ``cg_iterations``), the same step with ``cg_maxiter = 1`` (the
+  difference over ``cg_iterations - 1`` is one CG iteration, ``cg_iteration_s``; times the
+  iteration count it is the pressure solve, ``cg_s``; the rest is ``step_without_cg_s``) and
+  one forced neighbour-list rebuild (``rebuild_s``).
 * ``matvec``: one CG matrix-vector product on the scene's own neighbour list, timed in a
   ``fori_loop`` of repeats; the bytes it must move (neighbour indices, couplings, and four
-  ``N``-vectors) over its time, against a large array copy timed in the same process.
+  ``N``-vectors) over its time, against the copy bandwidth measured in the same process (the
+  faster of a jitted XLA copy-and-scale and ``numpy.copyto`` of 512 MiB; on the 2-core Xeon the
+  NumPy copy is about 3x the XLA one).
 * ``peak_rss_mb`` (the subprocess's maximum resident set) and XLA's own memory analysis of
   the compiled chunk.
 """
@@ -45,11 +49,13 @@ SIZES = {
         dict(resolution=80),  # 17k
         dict(resolution=160),  # 61k
     ],
+    # 16 rows, not the scene's default 12: a strip of 12 rows is narrower than three
+    # neighbour cells, and jax-md then searches all N^2 pairs (see NeighborSearch)
     "shock_tube": [
-        dict(resolution=100, rows=12),  # 1.3k
-        dict(resolution=400, rows=12),  # 4.9k
+        dict(resolution=100, rows=16),  # 1.7k
+        dict(resolution=400, rows=16),  # 6.5k
         dict(resolution=400, rows=48),  # 20k
-        dict(resolution=1600, rows=48),  # 78k
+        dict(resolution=1600, rows=40),  # 65k
     ],
 }
 QUICK = {"dam_break": SIZES["dam_break"][:2], "shock_tube": SIZES["shock_tube"][:2]}
@@ -101,6 +107,20 @@ def copy_bandwidth(mbytes=512):
     f = jax.jit(lambda x: x * 1.000001)
     t = _median_time(f, a, repeats=7)
     return 2 * n * 8 / t
+
+
+def numpy_copy_bandwidth(mbytes=512):
+    """The same with ``numpy.copyto`` (one thread), as a cross-check of the XLA figure."""
+    import numpy as np
+
+    a = np.arange(mbytes * 2**20 // 8, dtype=np.float64)
+    b = np.empty_like(a)
+    times = []
+    for _ in range(7):
+        t0 = time.perf_counter()
+        np.copyto(b, a)
+        times.append(time.perf_counter() - t0)
+    return 2 * a.nbytes / sorted(times)[3]
 
 
 def one(scene_name, kwargs, steps):
@@ -160,9 +180,12 @@ def one(scene_name, kwargs, steps):
     # the split of one step
     dt = jnp.asarray(0.5 * st["dt_min"], state.position.dtype)
     step = jax.jit(make_step(config, domain))
-    step0 = jax.jit(make_step(config.replace(cg_maxiter=0), domain))
+    step1 = jax.jit(make_step(config.replace(cg_maxiter=1), domain))
     t_step = _median_time(step, state, nbrs.idx, scene.params, dt)
-    t_step0 = _median_time(step0, state, nbrs.idx, scene.params, dt)
+    t_step1 = _median_time(step1, state, nbrs.idx, scene.params, dt)
+    its = int(step(state, nbrs.idx, scene.params, dt)[1].cg_iterations)
+    # the step with one CG iteration; the other its - 1 iterations cost t_step - t_step1
+    per_it = max(t_step - t_step1, 0.0) / max(its - 1, 1)
     moved = state.position + jnp.asarray([search.skin, 0.0], state.position.dtype)
     stale = nbrs.set(reference_position=moved) if hasattr(nbrs, "set") else None
     if stale is None:
@@ -175,8 +198,10 @@ def one(scene_name, kwargs, steps):
     out["split"] = dict(
         chunk_per_step_s=per_step_chunk,
         step_s=t_step,
-        step_without_cg_s=t_step0,
-        cg_s=max(t_step - t_step0, 0.0),
+        cg_iterations=its,
+        cg_s=per_it * its,
+        cg_iteration_s=per_it,
+        step_without_cg_s=t_step - per_it * its,
         rebuild_s=t_rebuild,
     )
 
@@ -202,13 +227,18 @@ def one(scene_name, kwargs, steps):
     t_mv = _median_time(many, system, jnp.ones((n,))) / reps
     idx_bytes = np.dtype(pairs.j.dtype).itemsize
     bytes_mv = n * k * (idx_bytes + 8) + 4 * n * 8
-    bw = copy_bandwidth()
+    bw_xla, bw_np = copy_bandwidth(), numpy_copy_bandwidth()
+    bw = max(bw_xla, bw_np)  # the machine's copy bandwidth: the faster of the two copies
     out["matvec"] = dict(
         neighbor_slots=k,
         bytes=int(bytes_mv),
         time_s=t_mv,
         bytes_per_s=bytes_mv / t_mv,
         copy_bytes_per_s=bw,
+        xla_copy_bytes_per_s=bw_xla,
+        numpy_copy_bytes_per_s=bw_np,
+        # the matvec's arrays fit in the CPU caches at small N: the fraction can exceed 1 there
+        working_set_mb=bytes_mv / 2**20,
         fraction_of_copy_bandwidth=bytes_mv / t_mv / bw,
     )
     out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -230,7 +260,11 @@ def dam_break_like_pysph():
     m.simulate(scene, 0.01)  # compile
     out = {}
     for t_end in (0.7, 1.4):
-        res = m.simulate(scene, t_end, save_every=0.02)
+        try:
+            res = m.simulate(scene, t_end, save_every=0.02)
+        except m.SimulationError as err:
+            out[f"t{t_end}"] = dict(t_end=t_end, failed=str(err)[:400])
+            continue
         times = np.array([f.time for f in res.frames])
         fr = np.array([val.dam_break_front(f, scene) for f in res.frames])
         frc = np.array([val.dam_break_front(f, scene, min_neighbours=4) for f in res.frames])
@@ -310,6 +344,11 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=30, help="timed steps per size")
     ap.add_argument("--one", nargs=2, metavar=("SCENE", "KWARGS_JSON"), help=argparse.SUPPRESS)
     ap.add_argument("--pysph", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument(
+        "--pysph-only",
+        action="store_true",
+        help="rerun only the PySPH comparison into benchmark.json",
+    )
     args = ap.parse_args(argv)
     if args.one:
         print(json.dumps(one(args.one[0], json.loads(args.one[1]), args.steps)))
@@ -337,6 +376,12 @@ def main(argv=None):
                 + f" ({time.perf_counter() - t0:.0f} s)",
                 flush=True,
             )
+    if args.pysph_only:
+        data = json.loads((HERE / "benchmark.json").read_text())
+        data["pysph_dam_break"] = _subprocess(["--pysph"])
+        print("PySPH-like dam break:", data["pysph_dam_break"], flush=True)
+        (HERE / "benchmark.json").write_text(json.dumps(data, indent=2))
+        return
     if not args.quick:
         data["pysph_dam_break"] = _subprocess(["--pysph"])
         print("PySPH-like dam break:", data["pysph_dam_break"], flush=True)

@@ -36,6 +36,7 @@ _COUNTERS = (
     "cg_residual_max",
     "cg_iterations",
     "cg_iterations_max",
+    "neighbor_rebuilds",
     "dt_min",
     "dt_max",
 )

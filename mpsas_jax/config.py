@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+
 from .kernel import lattice_constants
 
 __all__ = ["Config"]
@@ -62,6 +64,14 @@ class Config:
     checkpoint: bool = True
 
     def __post_init__(self):
+        # plain Python numbers: a NumPy float64 scalar here is not "weakly typed", so it would
+        # promote a float32 run's time step (and everything downstream) to float64
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, np.floating):
+                object.__setattr__(self, f.name, float(v))
+            elif isinstance(v, np.integer):
+                object.__setattr__(self, f.name, int(v))
         if self.dim not in (2, 3):
             raise ValueError(f"Config.dim must be 2 or 3, got {self.dim}")
         if self.cg_tol is not None and not self.cg_tol > 0:

@@ -14,6 +14,7 @@ from the differentiable positions.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from typing import Any
 
 import jax
@@ -21,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax_md import partition
 
-__all__ = ["Domain", "NeighborSearch", "Pairs", "build_pairs"]
+__all__ = ["Domain", "NeighborSearch", "Pairs", "PerformanceWarning", "build_pairs"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,12 +79,30 @@ class NeighborSearch:
     def _fn(self):
         return _neighbor_fn(self.domain, self.cutoff, self.skin, self.capacity_multiplier)
 
+    @property
+    def uses_cell_list(self) -> bool:
+        """Whether jax-md can use a cell list: every box side must exceed three cells of
+        ``cutoff + 2 skin`` (its search radius plus ``dr_threshold``); otherwise it builds
+        the list from all ``N^2`` pairs, which is correct but quadratic in time and memory."""
+        cell = self.cutoff + 2 * self.skin
+        return bool(np.all(np.asarray(self.domain.box, np.float64) / 3.0 > cell))
+
     def allocate(self, position, extra_capacity: int = 0):
         """Build a new list on the host (not jittable): sizes the buffer from ``position``."""
         pos = jnp.asarray(jax.lax.stop_gradient(position))
         if pos.ndim != 2 or pos.shape[1] != self.domain.dim:
             raise ValueError(
                 f"positions must have shape (N, {self.domain.dim}), got {tuple(pos.shape)}"
+            )
+        if not self.uses_cell_list and pos.shape[0] > ALL_PAIRS_WARN:
+            cell = self.cutoff + 2 * self.skin
+            warnings.warn(
+                f"the box {self.domain.box} is narrower than 3 neighbour cells of "
+                f"{cell:.4g} in some dimension, so jax-md searches all {pos.shape[0]}^2 pairs "
+                "(quadratic time and memory); make every side of the box longer than "
+                f"{3 * cell:.4g} (for a shock tube: more rows)",
+                PerformanceWarning,
+                stacklevel=3,
             )
         nbrs = self._fn().allocate(pos, extra_capacity=int(extra_capacity))
         # jax-md builds a new (but identical) cell-list closure at every allocation; it is a
@@ -110,6 +129,13 @@ class NeighborSearch:
 
 _FN_CACHE: dict = {}
 _CELL_FN_CACHE: dict = {}
+
+#: particle count above which an all-pairs neighbour search draws a PerformanceWarning
+ALL_PAIRS_WARN = 4096
+
+
+class PerformanceWarning(UserWarning):
+    """A run will be correct but much slower or larger than it needs to be."""
 
 
 def _neighbor_fn(domain, cutoff, skin, capacity_multiplier):

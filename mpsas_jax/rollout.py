@@ -112,14 +112,18 @@ def make_chunk(config: Config, domain: Domain, steps: int, batched: bool = False
         eps = 8 * jnp.finfo(dtype).eps * jnp.maximum(jnp.abs(t_end), 1.0)
 
         def one(carry, _):
-            state, nbrs, overflow, escaped = carry
+            state, old, overflow, escaped = carry
             if batched:
-                nbrs = update_batch(state.position, nbrs)
+                nbrs = update_batch(state.position, old)
                 fn = jax.vmap(advance, in_axes=(0, 0, 0, 0, 0, None, None))
             else:
-                nbrs = search.update(state.position, nbrs)
+                nbrs = search.update(state.position, old)
                 fn = advance
+            # a rebuild moves the list's reference positions (a diagnostic for the host)
+            moved = nbrs.reference_position != old.reference_position
+            rebuilt = jnp.any(moved, axis=(-2, -1))
             state, overflow, escaped, info = fn(state, nbrs, params, overflow, escaped, t_end, eps)
+            info = dataclasses.replace(info, neighbor_rebuilt=rebuilt & (info.dt > 0))
             return (state, nbrs, overflow, escaped), info
 
         shape = state.time.shape  # () or (batch,)

@@ -70,7 +70,7 @@ class Result:
       state: final :class:`~mpsas_jax.state.State`.
       stats: ``steps``, ``chunks``, ``reallocations``, ``neighbor_capacity``, ``cg_residual_max``,
         ``cg_iterations`` (total), ``cg_iterations_max`` (one step's worst),
-        ``cg_iterations_per_step``, ``dt_min``, ``dt_max``, ``compile_time_s``,
+        ``cg_iterations_per_step``, ``neighbor_rebuilds`` (steps that rebuilt the list), ``dt_min``, ``dt_max``, ``compile_time_s``,
         ``wall_time_s`` (run time without compile), ``particle_steps_per_s``.
       frames: snapshots recorded every ``save_every`` of simulated time (plus the first and last).
       scene: the scene that was run; params: the params used.
@@ -331,6 +331,7 @@ def simulate(
         cg_residual_max=0.0,
         cg_iterations=0,
         cg_iterations_max=0,
+        neighbor_rebuilds=0,
         dt_min=float("inf"),
         dt_max=0.0,
         compile_time_s=0.0,
@@ -402,6 +403,7 @@ def simulate(
             its = np.asarray(out.info.cg_iterations)[dts > 0]
             stats["cg_iterations"] += int(its.sum())
             stats["cg_iterations_max"] = max(stats["cg_iterations_max"], int(its.max(initial=0)))
+            stats["neighbor_rebuilds"] += int(np.sum(np.asarray(out.info.neighbor_rebuilt)))
             if taken:
                 stats["dt_min"] = min(stats["dt_min"], float(dts[dts > 0].min()))
                 stats["dt_max"] = max(stats["dt_max"], float(dts.max()))

@@ -71,11 +71,13 @@ class Context:
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class StepInfo:
-    """Diagnostics of one step: ``dt`` taken, the CG relative residual and iteration count."""
+    """Diagnostics of one step: ``dt`` taken, the CG relative residual and iteration count,
+    and (filled in by the rollout) whether the neighbour list was rebuilt before the step."""
 
     dt: Any
     cg_residual: Any
     cg_iterations: Any
+    neighbor_rebuilt: Any = None
 
 
 def stable_dt(config: Config, state: State, params: Params):

@@ -72,3 +72,25 @@ def test_overflow_reallocation_reproduces_ample_capacity_run(dtype):
     for f in ("position", "velocity", "density", "pressure"):
         np.testing.assert_allclose(getattr(r_t.state, f), getattr(r_a.state, f), rtol=tol, atol=tol)
     assert float(r_t.state.density.max()) > 1.5  # it did compress
+
+
+def test_thin_box_falls_back_to_all_pairs_and_warns_when_large():
+    """jax-md needs three cells of ``cutoff + 2 skin`` per side for a cell list; a thinner box
+    is searched by all pairs (still correct), which must not pass silently at a large N."""
+    import warnings
+
+    thin = m.NeighborSearch(
+        domain=m.Domain(box=(200.0, 10.0), periodic=(False, True)), cutoff=3.1, skin=0.3
+    )
+    wide = m.NeighborSearch(
+        domain=m.Domain(box=(200.0, 12.0), periodic=(False, True)), cutoff=3.1, skin=0.3
+    )
+    assert not thin.uses_cell_list and wide.uses_cell_list
+    xs, ys = np.meshgrid(np.arange(0.5, 200.0), np.arange(0.5, 10.0), indexing="ij")
+    pos = jnp.asarray(np.stack([xs.ravel(), ys.ravel()], -1))  # 2000 particles
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", m.PerformanceWarning)
+        thin.allocate(pos)  # small: no warning
+    big = jnp.concatenate([pos, pos + 0.25, pos + 0.5])[:4200]
+    with pytest.warns(m.PerformanceWarning, match="all 4200\\^2 pairs"):
+        thin.allocate(big)

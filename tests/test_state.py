@@ -46,3 +46,37 @@ def test_float32_run_keeps_dtype():
     r = m.simulate(scene, 0.01, dtype="float32")
     assert r.state.position.dtype == np.float32
     assert np.all(np.isfinite(np.asarray(r.state.pressure)))
+
+
+@pytest.mark.parametrize(
+    "build",
+    [
+        lambda: m.scenes.dam_break(resolution=6),
+        lambda: m.scenes.shock_tube(resolution=20),
+        lambda: m.scenes.hydrostatic(resolution=6, depth=0.06, width=0.06),
+    ],
+    ids=["dam_break", "shock_tube", "hydrostatic"],
+)
+def test_float32_run_stays_float32(build):
+    """No float64 leaks into a float32 run (a NumPy float64 in the config once promoted the
+    liquid's time step, and with it the pressure solve, to float64)."""
+    scene = build()
+    r = m.simulate(
+        scene,
+        5 * scene.config.dt_max if scene.name != "shock_tube" else 0.01,
+        dtype=np.float32,
+        max_steps=5,
+    )
+    for name in ("position", "velocity", "density", "pressure", "energy", "time"):
+        assert getattr(r.state, name).dtype == np.float32, name
+
+
+def test_config_numbers_are_plain_python():
+    c = m.Config(
+        dim=2,
+        l0=np.float64(0.1),
+        dt_max=np.float64(1e-3),
+        chunk_steps=np.int64(7),
+        effects=(m.effects.IdealGas(),),
+    )
+    assert type(c.l0) is float and type(c.dt_max) is float and type(c.chunk_steps) is int
