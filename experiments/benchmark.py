@@ -331,7 +331,11 @@ def plot(data, path):
         title="CG matvec vs copy bandwidth",
         ylim=(0, None),
     )
+    from matplotlib.ticker import NullFormatter
+
     for ax in axes:
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.yaxis.set_minor_formatter(NullFormatter())
         ax.grid(alpha=0.3, which="both")
         ax.legend()
     fig.tight_layout()
@@ -344,6 +348,7 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=30, help="timed steps per size")
     ap.add_argument("--one", nargs=2, metavar=("SCENE", "KWARGS_JSON"), help=argparse.SUPPRESS)
     ap.add_argument("--pysph", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--plot-only", action="store_true", help="redraw benchmark.png from the JSON")
     ap.add_argument(
         "--pysph-only",
         action="store_true",
@@ -355,6 +360,15 @@ def main(argv=None):
         return
     if args.pysph:
         print(json.dumps(dam_break_like_pysph()))
+        return
+    if args.plot_only:
+        plot(json.loads((HERE / "benchmark.json").read_text()), HERE / "benchmark.png")
+        return
+    if args.pysph_only:
+        data = json.loads((HERE / "benchmark.json").read_text())
+        data["pysph_dam_break"] = _subprocess(["--pysph"])
+        print("PySPH-like dam break:", data["pysph_dam_break"], flush=True)
+        (HERE / "benchmark.json").write_text(json.dumps(data, indent=2))
         return
     sizes = QUICK if args.quick else SIZES
     data = dict(device=device_info(), steps=args.steps, throughput={})
@@ -376,12 +390,6 @@ def main(argv=None):
                 + f" ({time.perf_counter() - t0:.0f} s)",
                 flush=True,
             )
-    if args.pysph_only:
-        data = json.loads((HERE / "benchmark.json").read_text())
-        data["pysph_dam_break"] = _subprocess(["--pysph"])
-        print("PySPH-like dam break:", data["pysph_dam_break"], flush=True)
-        (HERE / "benchmark.json").write_text(json.dumps(data, indent=2))
-        return
     if not args.quick:
         data["pysph_dam_break"] = _subprocess(["--pysph"])
         print("PySPH-like dam break:", data["pysph_dam_break"], flush=True)

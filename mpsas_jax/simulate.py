@@ -91,6 +91,42 @@ def _signature(args):
     return tree, tuple((jnp.shape(x), jnp.result_type(x)) for x in leaves)
 
 
+def interactive() -> bool:
+    """Whether a progress bar is wanted by default: stderr is a terminal, or the code runs in a
+    Jupyter kernel; never when the ``CI`` environment variable is set or ``MPSAS_PROGRESS=0``
+    (``MPSAS_PROGRESS=1`` forces it on)."""
+    import os
+
+    forced = os.environ.get("MPSAS_PROGRESS")
+    if forced is not None:
+        return forced not in ("0", "", "false", "False")
+    if os.environ.get("CI"):
+        return False
+    if sys.stderr is not None and sys.stderr.isatty():
+        return True
+    shell = sys.modules.get("IPython")
+    ip = shell.get_ipython() if shell is not None and hasattr(shell, "get_ipython") else None
+    return ip is not None and type(ip).__name__ == "ZMQInteractiveShell"
+
+
+def _progress_bar(total, desc):
+    """A notebook widget bar where ipywidgets is installed, else a text bar on stderr."""
+    kw = dict(
+        total=float(total),
+        desc=desc,
+        dynamic_ncols=True,
+        bar_format="{l_bar}{bar}| t = {n:.4g}/{total:.4g} [{elapsed}<{remaining}{postfix}]",
+    )
+    try:
+        from tqdm.auto import tqdm
+
+        return tqdm(**kw)
+    except ImportError:  # a Jupyter kernel without ipywidgets ("IProgress not found")
+        from tqdm.std import tqdm
+
+        return tqdm(**kw)
+
+
 def compiled_chunk(config, domain, steps, args, batched: bool = False, placement=None):
     """Ahead-of-time compiled chunk for these argument shapes; ``(fn, compile_seconds)``.
 
@@ -257,7 +293,8 @@ def simulate(
       dtype: float dtype of the run (default: float64 if ``jax_enable_x64`` else float32).
       chunk_steps: steps between host checks (default ``scene.config.chunk_steps``).
       save_every: record a :class:`Frame` every this much simulated time (None: first/last).
-      progress: show a tqdm bar (default: only when stderr is a terminal).
+      progress: show a tqdm bar with the simulated time, steps, steps per second, CG
+        iterations per step and the worst CG residual (default: :func:`interactive`).
       on_cg_failure: ``"raise"`` (default) or ``"warn"`` when a CG solve ends above
         ``cg_check * cg_tol``.
       max_steps: safety cap on the number of steps.
@@ -296,7 +333,7 @@ def simulate(
     state = scene.state.astype(dtype)
     params = params.astype(dtype)
     if progress is None:
-        progress = sys.stderr.isatty()
+        progress = interactive()
 
     search = neighbor_search(config, domain)
     if checkpoint_every is not None and not (
@@ -357,9 +394,7 @@ def simulate(
 
     bar = None
     if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=t_end, unit="t", desc=scene.name, dynamic_ncols=True)
+        bar = _progress_bar(t_end, scene.name)
     t_start = _time.perf_counter()
     try:
         while float(state.time) < t_end and stats["steps"] < max_steps:

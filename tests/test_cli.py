@@ -5,6 +5,7 @@ import sys
 import numpy as np
 import pytest
 
+import mpsas_jax as m
 from mpsas_jax.cli import main
 
 
@@ -99,3 +100,22 @@ def test_vtu_output_reads_back(tmp_path):
     for field in ("pressure", "energy"):
         np.testing.assert_allclose(mesh.point_data[field], final[field], rtol=1e-12)
     assert mesh.points.shape == (len(final["kind"]), 3)
+
+
+def test_progress_default_follows_the_environment(monkeypatch):
+    from mpsas_jax.simulate import interactive
+
+    monkeypatch.setenv("MPSAS_PROGRESS", "1")
+    assert interactive()
+    monkeypatch.setenv("MPSAS_PROGRESS", "0")
+    assert not interactive()
+    monkeypatch.delenv("MPSAS_PROGRESS")
+    monkeypatch.setenv("CI", "true")
+    assert not interactive()
+
+
+def test_progress_bar_shows_cg_iterations(capsys):
+    scene = m.scenes.dam_break(resolution=6)
+    m.simulate(scene, 0.01, progress=True, chunk_steps=4)
+    err = capsys.readouterr().err
+    assert "cg_it=" in err and "steps_per_s=" in err
