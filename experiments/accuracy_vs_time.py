@@ -100,16 +100,9 @@ def run_one(scene_name, spec):
         out["error"] = errs["l1_density"]
         out["errors"] = {k: v for k, v in errs.items() if isinstance(v, float)}
     else:
-        times = np.array([f.time for f in res.frames])
-        fr = np.array([val.dam_break_front(f, scene) for f in res.frames])
-        frc = np.array([val.dam_break_front(f, scene, min_neighbours=4) for f in res.frames])
-        out["error"] = val.front_deviation(times, fr, scene.reference)["mean_relative_deviation"]
-        out["errors"] = dict(
-            front_deviation=out["error"],
-            front_deviation_connected=val.front_deviation(times, frc, scene.reference)[
-                "mean_relative_deviation"
-            ],
-        )
+        fe = val.dam_break_front_errors(res.frames, scene)
+        out["error"] = fe["front_deviation"]
+        out["errors"] = {k: fe[k] for k in ("front_deviation", "front_deviation_connected")}
     return out
 
 

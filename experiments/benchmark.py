@@ -251,7 +251,6 @@ def dam_break_like_pysph():
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    import numpy as np
 
     import mpsas_jax as m
     from mpsas_jax import validation as val
@@ -265,9 +264,7 @@ def dam_break_like_pysph():
         except m.SimulationError as err:
             out[f"t{t_end}"] = dict(t_end=t_end, failed=str(err)[:400])
             continue
-        times = np.array([f.time for f in res.frames])
-        fr = np.array([val.dam_break_front(f, scene) for f in res.frames])
-        frc = np.array([val.dam_break_front(f, scene, min_neighbours=4) for f in res.frames])
+        fe = val.dam_break_front_errors(res.frames, scene)
         st = res.stats
         out[f"t{t_end}"] = dict(
             t_end=t_end,
@@ -279,12 +276,8 @@ def dam_break_like_pysph():
             compile_s=st["compile_time_s"],
             particle_steps_per_s=st["particle_steps_per_s"],
             cg_iterations_per_step=st["cg_iterations_per_step"],
-            front_deviation=val.front_deviation(times, fr, scene.reference)[
-                "mean_relative_deviation"
-            ],
-            front_deviation_connected=val.front_deviation(times, frc, scene.reference)[
-                "mean_relative_deviation"
-            ],
+            front_deviation=fe["front_deviation"],
+            front_deviation_connected=fe["front_deviation_connected"],
         )
     return out
 

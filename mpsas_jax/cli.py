@@ -46,7 +46,6 @@ def _parse_sets(items, scene):
 
 
 def _summary(scene, result, out: Path) -> dict:
-    import numpy as np
 
     from . import validation as val
 
@@ -68,21 +67,15 @@ def _summary(scene, result, out: Path) -> dict:
     if isinstance(ref, RiemannProblem):
         summary["errors"] = val.shock_tube_errors(st, scene)
     elif isinstance(ref, DamBreakReference):
-        times = np.array([f.time for f in result.frames])
-        fronts = np.array([val.dam_break_front(f, scene) for f in result.frames])
-        dev = val.front_deviation(times, fronts, ref)
-        fronts_c = np.array(
-            [val.dam_break_front(f, scene, min_neighbours=4) for f in result.frames]
-        )
-        dev_c = val.front_deviation(times, fronts_c, ref)
+        fe = val.dam_break_front_errors(result.frames, scene)
         summary["errors"] = {
-            "front_deviation": dev["mean_relative_deviation"],
-            "front_signed_deviation": dev["mean_signed_deviation"],
+            "front_deviation": fe["front_deviation"],
+            "front_signed_deviation": fe["front_signed_deviation"],
             # the leading edge of the connected water (>= 4 fluid neighbours), for comparison
-            "front_deviation_connected": dev_c["mean_relative_deviation"],
-            "points": dev["points"],
+            "front_deviation_connected": fe["front_deviation_connected"],
+            "points": fe["points"],
         }
-        summary["front"] = {"t": times.tolist(), "Z": fronts.tolist()}
+        summary["front"] = {"t": fe["times"].tolist(), "Z": fe["fronts"].tolist()}
     elif isinstance(ref, HydrostaticReference):
         pb = val.bottom_pressure(st, scene)
         # reference at the bottom particles' mean depth (they sit l0/2 above the floor)

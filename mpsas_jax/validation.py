@@ -133,6 +133,29 @@ def dam_break_front(state_or_frame, scene, min_neighbours: int = 0) -> float:
     return float(x[:, 0].max() + 0.5 * l0)
 
 
+def dam_break_front_errors(frames, scene) -> dict:
+    """Both front measures of a run's frames against Martin & Moyce (1952).
+
+    Returns ``times`` and ``fronts`` (METHOD.md's measure, :func:`dam_break_front`), and
+    ``front_deviation`` / ``front_signed_deviation`` (of that measure) and
+    ``front_deviation_connected`` (the connected water, ``min_neighbours = 4``), each the
+    :func:`front_deviation` of the series, plus its ``points``.
+    """
+    times = np.array([f.time for f in frames])
+    fronts = np.array([dam_break_front(f, scene) for f in frames])
+    connected = np.array([dam_break_front(f, scene, min_neighbours=4) for f in frames])
+    dev = front_deviation(times, fronts, scene.reference)
+    dev_c = front_deviation(times, connected, scene.reference)
+    return {
+        "times": times,
+        "fronts": fronts,
+        "front_deviation": dev["mean_relative_deviation"],
+        "front_signed_deviation": dev["mean_signed_deviation"],
+        "front_deviation_connected": dev_c["mean_relative_deviation"],
+        "points": dev["points"],
+    }
+
+
 def front_deviation(times, fronts, reference) -> dict:
     """Mean relative deviation of ``Z/a`` from Martin & Moyce before the front hits the wall.
 

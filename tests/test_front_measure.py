@@ -27,3 +27,17 @@ def test_connected_front_ignores_a_droplet_and_matches_brute_force():
     # not the droplet
     got = dam_break_front(frame, sc, min_neighbours=4)
     assert 20 * l0 < got < 40 * l0
+
+
+def test_front_errors_of_frames_combine_both_measures():
+    """``dam_break_front_errors`` is the two measures of ``dam_break_front`` fed to
+    ``front_deviation`` (the helper the CLI and the experiments share)."""
+    scene = m.scenes.dam_break(resolution=6)
+    r = m.simulate(scene, 0.15, save_every=0.03)
+    fe = m.validation.dam_break_front_errors(r.frames, scene)
+    times = np.array([f.time for f in r.frames])
+    fronts = np.array([m.validation.dam_break_front(f, scene) for f in r.frames])
+    dev = m.validation.front_deviation(times, fronts, scene.reference)
+    assert fe["front_deviation"] == dev["mean_relative_deviation"]
+    np.testing.assert_array_equal(fe["fronts"], fronts)
+    assert np.isfinite(fe["front_deviation_connected"])
