@@ -93,6 +93,9 @@ def run_one(scene_name, spec):
         compile_s=st["compile_time_s"],
         cg_iterations_per_step=st["cg_iterations_per_step"],
         cg_residual_max=st["cg_residual_max"],
+        neighbor_rebuilds=st["neighbor_rebuilds"],
+        neighbor_capacity=st["neighbor_capacity"],
+        reallocations=st["reallocations"],
         peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     )
     if scene_name == "sod":

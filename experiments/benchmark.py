@@ -157,6 +157,7 @@ def one(scene_name, kwargs, steps):
         cg_iterations_per_step=st["cg_iterations_per_step"],
         cg_iterations_max=st["cg_iterations_max"],
         neighbor_capacity=st["neighbor_capacity"],
+        neighbor_rebuilds=st["neighbor_rebuilds"],
         reallocations=st["reallocations"],
     )
 
@@ -187,11 +188,8 @@ def one(scene_name, kwargs, steps):
     # the step with one CG iteration; the other its - 1 iterations cost t_step - t_step1
     per_it = max(t_step - t_step1, 0.0) / max(its - 1, 1)
     moved = state.position + jnp.asarray([search.skin, 0.0], state.position.dtype)
-    stale = nbrs.set(reference_position=moved) if hasattr(nbrs, "set") else None
-    if stale is None:
-        import dataclasses
-
-        stale = dataclasses.replace(nbrs, reference_position=moved)
+    # a list whose reference positions lie one skin away: the update must rebuild it
+    stale = nbrs.set(reference_position=moved)
     rebuild = jax.jit(search.update)
     t_rebuild = _median_time(rebuild, state.position, stale)
     per_step_chunk = st["wall_time_s"] / max(st["steps"], 1)

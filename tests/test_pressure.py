@@ -87,8 +87,10 @@ def test_iteration_count_is_bounded_by_the_number_of_distinct_eigenvalues():
     x, it = pcg(
         lambda v: d * v, b, jnp.zeros(6), tol=1e-12, atol=0.0, maxiter=50, precond=lambda r: r
     )
+    # three CG steps on a diagonal system: round-off of a few ulps, far below 1e-12
     np.testing.assert_allclose(x, b / d, rtol=1e-12)
     assert int(it) == 3
+    # atol = 0 above and below: a purely relative stop, safe here since b != 0
     _, it_j = pcg(
         lambda v: d * v, b, jnp.zeros(6), tol=1e-12, atol=0.0, maxiter=50, precond=lambda r: r / d
     )
@@ -121,6 +123,10 @@ def test_pcg_derivative_is_the_implicit_one():
     a = a0 + theta * a1
     x = np.linalg.solve(a, b0 + theta * b1)
     dx = np.linalg.solve(a, b1 - a1 @ x)
+    # the primal and adjoint solves stop at 1e-13 relative residual on a matrix with
+    # condition number below 10 (q q^T + 8 I), so each carries an error below ~1e-12; 1e-9
+    # leaves room for their product and the float64 sums, and a wrong derivative (e.g. one
+    # missing the -dA x term) misses it by O(1)
     np.testing.assert_allclose(jax.grad(f)(theta), 2 * x @ dx, rtol=1e-9)
     np.testing.assert_allclose(jax.jvp(f, (theta,), (1.0,))[1], 2 * x @ dx, rtol=1e-9)
 
