@@ -5,7 +5,12 @@ depth, the same effects and parameters):
 
 * ``tank``: the scene itself (bottom and side walls, open top);
 * ``periodic``: the side walls removed and the box periodic across (a bottom wall only);
-* ``periodic_lid``: as ``periodic`` with the bottom wall mirrored above the water as a lid.
+* ``periodic_lid``: as ``periodic`` with the bottom wall mirrored above the water as a lid;
+* ``closed_tank``: the tank with its side walls cut at the water line and the bottom block
+  (walls, dummies and corners) mirrored above the water as a lid, so the water fills a closed
+  box and has no free surface (``FreeSurface`` left out: no particle is on a surface). It tells
+  whether the side walls alone, without the contact line where the surface meets them, seed
+  the instability.
 
 Each runs in segments of 0.1 s to 1 s (or until it fails); after each segment it records the
 largest fluid speed over ``sqrt(g H)`` and the bottom pressure over ``rho g H``. Writes
@@ -67,6 +72,24 @@ def periodic(scene, lid=False):
     return dataclasses.replace(scene, state=new, domain=domain, origin=(0.0, scene.origin[1]))
 
 
+def closed(scene):
+    """The tank closed by a lid: side walls cut at the water line, the bottom block mirrored."""
+    st = scene.state
+    x = np.asarray(st.position) - np.asarray(scene.origin)
+    depth = scene.reference.depth
+    below = _select(st, x[:, 1] < depth)
+    lid = _select(st, x[:, 1] < 0)
+    lid_pos = x[x[:, 1] < 0].copy()
+    lid_pos[:, 1] = depth - lid_pos[:, 1]
+    lid = lid.replace(position=jnp.asarray(lid_pos + np.asarray(scene.origin)))
+    new = jax.tree_util.tree_map(
+        lambda a, b: jnp.concatenate([a, b]) if getattr(a, "ndim", 0) >= 1 else a, below, lid
+    )
+    effects = tuple(e for e in scene.config.effects if not isinstance(e, m.effects.FreeSurface))
+    config = dataclasses.replace(scene.config, effects=effects)
+    return dataclasses.replace(scene, state=new, config=config)
+
+
 def history(scene, t_end=1.0, segment=0.1):
     ref = scene.reference
     u_ref = np.sqrt(ref.g * ref.depth)
@@ -93,6 +116,7 @@ def main():
         "tank": base,
         "periodic": periodic(base),
         "periodic_lid": periodic(base, lid=True),
+        "closed_tank": closed(base),
     }
     out = {}
     for name, sc in setups.items():
@@ -111,7 +135,7 @@ def main():
     ax[0].legend()
     ax[1].set_xlabel("t (s)")
     ax[1].set_ylabel("bottom pressure / rho g H")
-    fig.suptitle("hydrostatic water: the tank (side walls) against the same water periodic across")
+    fig.suptitle("hydrostatic water: with side walls (tank, closed tank) and periodic across")
     fig.tight_layout()
     fig.savefig(HERE / "hydrostatic_diagnosis.png", dpi=110)
     print("wrote", HERE / "hydrostatic_diagnosis.json")

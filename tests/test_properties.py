@@ -41,8 +41,9 @@ def test_random_riemann_problems_stay_finite_and_positive(log_rho_ratio, log_p_r
 @pytest.mark.xfail(
     strict=True,
     reason="open defect: a strong shock reflecting from a closed end drives light gas "
-    "particles through the frozen end block (no collision model in the gas; the same failure "
-    "as LeBlanc's); found by the property test above with a longer end time",
+    "particles through the frozen end block, which keeps its initial P = 1 while the gas "
+    "against it reaches P = 11-15 (t = 0.09), so the pressure force points into the block "
+    "(the same failure as LeBlanc's); found by the property test above with a longer end time",
 )
 def test_strong_shock_reflection_at_a_closed_end_stays_in_the_tube():
     sc = m.scenes.shock_tube(
