@@ -229,7 +229,11 @@ def run_spec(name, spec):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--one", nargs=2, metavar=("SCENE", "SPEC_JSON"), help=argparse.SUPPRESS)
-    ap.add_argument("--only", choices=("sod", "dam_break"), help="one scene only")
+    ap.add_argument(
+        "--only",
+        choices=("sod", "dam_break"),
+        help="rerun one scene only, replacing its runs in accuracy_vs_time.json",
+    )
     ap.add_argument(
         "--rerun",
         nargs=2,
@@ -264,10 +268,17 @@ def main(argv=None):
             continue
         data["runs"][name] = [run_spec(name, spec) for spec in specs]
         summarise(data, name)
-    suffix = f"_{args.only}" if args.only else ""
-    (HERE / f"accuracy_vs_time{suffix}.json").write_text(json.dumps(data, indent=2))
-    if not args.only:
-        plot(data, HERE / "accuracy_vs_time.png")
+    path = HERE / "accuracy_vs_time.json"
+    if args.only and path.exists():
+        # one scene rerun (after a change to it): replace its runs and summary in the full
+        # record and redraw the plot; the other scene's runs stay as they were
+        full = json.loads(path.read_text())
+        full["runs"][args.only] = data["runs"][args.only]
+        full.setdefault("summary", {})[args.only] = data["summary"][args.only]
+        full.setdefault("rerun", {})[args.only] = data["device"]
+        data = full
+    path.write_text(json.dumps(data, indent=2))
+    plot(data, HERE / "accuracy_vs_time.png")
     print(json.dumps(data.get("summary", {}), indent=2))
 
 

@@ -2,13 +2,16 @@
 
 Produces every shock-tube figure quoted in the README's status section:
 
-* Sod at 50/100/200 particles along the tube: L1 errors of rho, u, P against the exact solution,
-  shock/contact position errors, overshoot, energy drift, the fitted order of L1(rho) in l0,
+* Sod at 25/50/100/200 particles along the tube: L1 errors of rho, u, P against the exact solution,
+  shock/contact position errors, overshoot, energy drift, the fitted orders of L1(rho) in l0
+  over 25-100, 50-100, 50-200 and 100-200,
   wall time (compile excluded: a warm-up run of the same shape precedes the timed one);
 * Toro 3, Toro 4, Einfeldt 123, Toro 5 and LeBlanc at 50 particles: finiteness, minimum density
   and pressure, energy drift, worst CG residual, shock position error (or the error raised);
-* the standing acoustic wave of ``tests/test_acoustics.py``: measured c / exact c for the
-  conservative pressure force at kernel radii 3.5 and 4.0 l0 and for the difference form.
+* the standing acoustic wave of ``tests/test_acoustics.py``: measured c / exact c (and the
+  largest transverse velocity) for the conservative pressure force on the hexagonal lattice
+  (the shock tube's) and the square one, at 64 and 128 particles per wavelength, at kernel
+  radius 4.0 l0 (square), and for the difference form (square).
 
 Writes ``experiments/shock_tubes.json``, ``shock_tubes.png`` (convergence and the hard cases)
 and ``shock_tubes_sod.png`` (Sod at 100 particles against the exact solution). Runs in about five
@@ -16,7 +19,7 @@ minutes on a 2-core CPU (float64)::
 
     python experiments/shock_tubes.py [--quick]
 
-``--quick`` runs Sod at 50/100 only and skips LeBlanc.
+``--quick`` runs Sod at 25/50/100 only and skips LeBlanc.
 """
 
 from __future__ import annotations
@@ -89,10 +92,17 @@ def sod_study(resolutions):
         )
         states[res] = (scene, st)
         print(f"sod {res}: {rows[-1]}", flush=True)
-    l0 = np.array([r["l0"] for r in rows])
-    l1 = np.array([r["l1_density"] for r in rows])
-    order = float(np.polyfit(np.log(l0), np.log(l1), 1)[0]) if len(rows) > 1 else None
-    return rows, order, states
+    return rows, states
+
+
+def fitted_order(rows, resolutions):
+    """Log-log slope of L1(rho) against l0 over the given resolutions (None if fewer than 2)."""
+    sel = [r for r in rows if r["resolution"] in resolutions]
+    if len(sel) < 2:
+        return None
+    l0 = np.array([r["l0"] for r in sel])
+    l1 = np.array([r["l1_density"] for r in sel])
+    return float(np.polyfit(np.log(l0), np.log(l1), 1)[0])
 
 
 def hard_cases(names, resolution=50):
@@ -126,10 +136,29 @@ def hard_cases(names, resolution=50):
             cg_residual_max=result.stats["cg_residual_max"],
             l1_density=err["l1_density"],
         )
+        x = scene.physical_position(st.position)[f, 0]
+        p = np.asarray(st.pressure)[f]
+        p_star, _ = prob.star()
         for side in ("right_shock", "left_shock"):
+            if side not in err["exact_waves"]:
+                continue
+            rec[f"{side}_travel"] = abs(err["exact_waves"][side] - prob.x0)
             if f"{side}_error" in err:
                 rec[f"{side}_error"] = err[f"{side}_error"]
-                rec[f"{side}_travel"] = abs(err["exact_waves"][side] - prob.x0)
+            else:
+                # no mid-pressure crossing near the exact shock: record how far the disturbed
+                # gas reaches instead (the outermost particle above the mid pressure) and how
+                # hot the gas ahead of the exact shock is
+                far = prob.right[2] if side == "right_shock" else prob.left[2]
+                mid = 0.5 * (p_star + far)
+                xs = err["exact_waves"][side]
+                ahead = x > xs if side == "right_shock" else x < xs
+                hot = x[p > mid]
+                if hot.size:
+                    edge = hot.max() if side == "right_shock" else hot.min()
+                    rec[f"{side}_disturbed_edge_error"] = float(edge - xs)
+                if ahead.any():
+                    rec[f"{side}_max_p_ahead_over_p_star"] = float(p[ahead].max() / p_star)
         out[name] = rec
         print(f"{name}: {rec}", flush=True)
     return out
@@ -139,13 +168,17 @@ def acoustic_speeds():
     from test_acoustics import measured_speed, standing_wave
 
     out = {}
-    for label, gas in [
-        ("conservative_re3.5", fx.IdealGas()),
-        ("conservative_re4.0", fx.IdealGas(radius=4.0)),
-        ("difference_form_re3.5", fx.IdealGas(conservative=False)),
+    for label, gas, hexagonal, nx in [
+        ("conservative_re3.5_hex", fx.IdealGas(), True, 64),
+        ("conservative_re3.5_hex_nx128", fx.IdealGas(), True, 128),
+        ("conservative_re3.5_square", fx.IdealGas(), False, 64),
+        ("conservative_re3.5_square_nx128", fx.IdealGas(), False, 128),
+        ("conservative_re4.0_square", fx.IdealGas(radius=4.0), False, 64),
+        ("difference_form_re3.5_square", fx.IdealGas(conservative=False), False, 64),
     ]:
-        c, _ = measured_speed(standing_wave(gas))
+        c, _ = measured_speed(standing_wave(gas, nx=nx, hexagonal=hexagonal))
         out[label] = c
+        out[label + "_max_transverse_velocity"] = measured_speed.transverse
         print(f"acoustic {label}: c/c_exact = {c:.4f}", flush=True)
     return out
 
@@ -154,12 +187,19 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args()
-    resolutions = [50, 100] if args.quick else [50, 100, 200]
+    resolutions = [25, 50, 100] if args.quick else [25, 50, 100, 200]
     hard = ["toro3_blast_left", "toro4_blast_right", "einfeldt_123", "toro5_shock_collision"]
     if not args.quick:
         hard.append("leblanc")
 
-    sod, order, states = sod_study(resolutions)
+    sod, states = sod_study(resolutions)
+    # the order up to the default resolution (the test's range) and above it (where the
+    # transverse lattice instability sets the error)
+    orders = {
+        f"{a}-{b}": fitted_order(sod, [r for r in resolutions if a <= r <= b])
+        for a, b in ((25, 100), (50, 100), (50, 200), (100, 200))
+    }
+    print("fitted orders of L1(rho):", orders, flush=True)
     cases = hard_cases(hard)
     acoustic = acoustic_speeds()
     record = dict(
@@ -170,7 +210,7 @@ def main():
             dtype="float64",
         ),
         sod=sod,
-        sod_l1_density_order=order,
+        sod_l1_density_order=orders,
         hard_cases=cases,
         acoustic_speed_ratio=acoustic,
     )
@@ -182,7 +222,10 @@ def main():
     ax.loglog(l0, [r["l1_velocity"] for r in sod], "s-", label="L1(u)")
     ax.loglog(l0, [r["l1_pressure"] for r in sod], "^-", label="L1(P)")
     ax.set_xlabel("l0")
-    ax.set_title(f"Sod at t = 0.2: fitted order of L1(rho) = {order:.2f}")
+    ax.set_title(
+        f"Sod at t = 0.2: L1(rho) order {orders['25-100']:.2f} (25-100), "
+        f"{orders['50-200'] or float('nan'):.2f} (50-200)"
+    )
     ax.legend(fontsize=8)
     lines = []
     for k, v in cases.items():
@@ -194,7 +237,11 @@ def main():
         lines.append(
             f"{k}: {shock_txt}energy drift {v['energy_drift']:+.1e}, min rho {v['min_density']:.3g}"
         )
-    lines += [f"acoustic c/c_exact, {k}: {v:.4f}" for k, v in acoustic.items()]
+    lines += [
+        f"acoustic c/c_exact, {k}: {v:.4f}"
+        for k, v in acoustic.items()
+        if not k.endswith("_velocity")
+    ]
     ax_t.axis("off")
     ax_t.text(0.0, 1.0, "\n".join(lines), va="top", family="monospace", fontsize=8)
     fig.tight_layout()

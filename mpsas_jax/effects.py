@@ -139,6 +139,12 @@ class IdealGas(Material):
         definite).
       e_floor: floor of the specific energy after the update, relative to ``max(e)`` (only a
         near-vacuum cell ever reaches it; it is the one place energy is not conserved).
+      answering_walls: fixed particles (the end blocks of a shock tube) take the Shepard
+        average of the pressure of the gas within the kernel after every step, at their own
+        fixed density and volume (``e_w = P_w/((gamma - 1) rho_w)``), so that a closed end
+        answers the gas against it like a mirror. With False they keep their initial state;
+        LeBlanc's light gas (P = 1e-10 initially) then heats and pushes against a block still
+        at 1e-10 until a particle crosses it.
       continuity: evolve the density by the continuity equation (True, default) or sum it as
         ``rho_i = sum_j m_j w_ij / (n0 l0^d)`` (False). The number density over-counts a 1D
         compression by ``re sum(1/r)/(2 n0)`` (1.42 at ``re = 2.1 l0``), so summation density
@@ -151,6 +157,7 @@ class IdealGas(Material):
     corrected: bool = True
     conservative: bool = True
     radius: float = 3.5
+    answering_walls: bool = True
     adaptive: bool = False
     max_radius: float = 4.5
     stabilised_gradient = False
@@ -233,7 +240,23 @@ class IdealGas(Material):
             rho = jnp.where(ctx.moving, ctx.rho * jnp.exp(-dt * div), ctx.rho)
         else:
             rho = ctx.rho
-        return rho, (ctx.params.gamma - 1.0) * rho * energy, energy
+        gm1 = ctx.params.gamma - 1.0
+        if self.answering_walls:
+            energy = self._wall_energy(ctx, rho, energy)
+        return rho, gm1 * rho * energy, energy
+
+    def _wall_energy(self, ctx, rho, energy):
+        """Fixed (wall) particles take the Shepard average of the gas pressure around them,
+        ``P_w = sum_f w_wf P_f / sum_f w_wf`` over moving neighours ``f`` (the gas's own kernel),
+        at their own (fixed) density and volume: ``e_w = P_w / ((gamma - 1) rho_w)``. A wall out
+        of reach of the gas keeps its state."""
+        gm1 = ctx.params.gamma - 1.0
+        w = ctx.w_r * ctx.pairs.gather(ctx.moving.astype(rho.dtype))
+        big_p = gm1 * rho * energy
+        den = jnp.sum(w, -1)
+        ok = ctx.fixed & (den > 0)
+        p_w = jnp.sum(w * ctx.pairs.gather(big_p), -1) / jnp.where(ok, den, 1.0)
+        return jnp.where(ok, p_w / (gm1 * rho), energy)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -318,9 +341,24 @@ def _pair_geometry(ctx):
 
 
 def _pair_factor(ctx):
-    """``2 m_j/(m_i+m_j)``: makes pairwise terms momentum-conserving for unequal masses."""
+    """Neighbour factor ``f_ij`` of the pairwise terms, symmetric in ``m_i f_ij``, so that the
+    terms conserve momentum:
+
+    * volume-weighted materials (the gas): ``f_ij = m_j / (rho_bar_ij l0^d)`` with
+      ``rho_bar_ij = (rho_i + rho_j)/2``, SPH's ``m_j/rho_bar_ij`` (Monaghan 1992) in units of
+      the lattice volume: a neighbour counts by its volume, so gas compressed to a quarter of
+      its spacing does not count four times (it did with the mass-only factor below: behind a
+      strong shock reflected from a closed end, the crowded gas out-voted the end block and
+      its artificial viscosity drove the first gas particle into the block);
+    * otherwise ``f_ij = 2 m_j/(m_i + m_j)``.
+
+    Both are 1 between equal particles at the lattice density.
+    """
     m = ctx.state.mass
     mj = ctx.pairs.gather(m)
+    if ctx.volume is not None:
+        rho_bar = 0.5 * (ctx.rho[:, None] + ctx.pairs.gather(ctx.rho))
+        return mj / (rho_bar * ctx.config.l0**ctx.config.dim)
     return 2.0 * mj / (m[:, None] + mj)
 
 
@@ -332,7 +370,7 @@ class ArtificialViscosity(Effect):
     ``q_ij = -alpha_ij cbar mu_ij + beta_ij mu_ij^2`` for approaching pairs
     (``u_ij . r_ij < 0``), with ``mu_ij = h u_ij . r_ij / (r_ij^2 + 0.01 h^2)``,
     ``h = smoothing * l0`` and ``cbar`` the mean sound speed. It acts as the pairwise repulsion
-    ``a_i = -(d/n0) sum_j f_ij q_ij (x_j - x_i) w_ij / r_ij^2``, ``f_ij = 2 m_j/(m_i+m_j)``
+    ``a_i = -(d/n0) sum_j f_ij q_ij (x_j - x_i) w_ij / r_ij^2``, ``f_ij`` the volume (gas) or mass pair factor of ``_pair_factor``
     (antisymmetric in ``m_i a_i``), and heats by
     ``de_i/dt = (d/(2 n0)) sum_j f_ij q_ij (u_i - u_j)_mid . (x_j - x_i) w_ij / r_ij^2`` with the
     mid-step velocities, so that the kinetic energy it removes is the heat it adds, exactly.
@@ -403,7 +441,7 @@ class ArtificialConductivity(Effect):
 
     ``de_i/dt = sum_j f_ij (alpha_u/2) v_ij (e_j - e_i) (rhat_ij . g_ij) w_ij / r_ij^2`` with the
     signal speed ``v_ij = sqrt(|P_i - P_j| / rhobar_ij)``, ``g_ij`` the (symmetric) gradient
-    geometry of :class:`ArtificialViscosity` and ``f_ij = 2 m_j/(m_i+m_j)``. It removes the
+    geometry of :class:`ArtificialViscosity` and the same ``f_ij``. It removes the
     start-up energy spike ("wall heating", the pressure blip) that a sharp initial contact leaves;
     ``v_ij`` vanishes where the pressure is continuous, so a settled contact is not smeared.
     Conservative: ``m_i de_i/dt`` is a sum of pair-antisymmetric fluxes. ``alpha_u`` is the

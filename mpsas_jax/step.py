@@ -219,7 +219,14 @@ def make_step(config: Config, domain: Domain):
 
         # Correction and advection. Fixed particles keep their (prescribed) velocity.
         with jax.named_scope("correction"):
-            p_new = material.admissible(ctx, p_new * active)
+            p_new = p_new * active
+            if walls and material.cutoff_radius > config.re_laplacian:
+                # a wall out of the Laplacian's reach of the fluid keeps its own pressure: the
+                # material's force kernel (the gas's 3.5 l0) still sees it, and a 0 there would
+                # pull the gas towards the wall
+                idle = fixed & (solid == 0) & (state.kind != DUMMY) & ~dirichlet
+                p_new = jnp.where(idle, p_star, p_new)
+            p_new = material.admissible(ctx, p_new)
             u_new = material.correct(ctx, u_star, p_new)
             u_new = jnp.where(ctx.moving[:, None], u_new, state.velocity)
         for e in effects:

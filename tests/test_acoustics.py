@@ -8,11 +8,16 @@ from mpsas_jax import effects as fx
 from mpsas_jax.scenes import Scene, make_state
 
 
-def standing_wave(material, nx=64, ny=12, amp=1e-3, cfl=0.25):
-    """u = amp sin(2 pi x) in a periodic strip of gas with rho = 1.4, P = 1 (so c = 1)."""
-    l0 = 1.0 / nx
+def standing_wave(material, nx=64, ny=12, amp=1e-3, cfl=0.25, hexagonal=True):
+    """u = amp sin(2 pi x) in a periodic strip of gas with rho = 1.4, P = 1 (so c = 1), on the
+    shock tube's lattice: hexagonal (default) or square, ``nx`` particles per wavelength along
+    each row and ``ny`` rows."""
+    dx = 1.0 / nx
+    dy = dx * np.sqrt(3.0) / 2.0 if hexagonal else dx
+    l0 = np.sqrt(dx * dy)
     i, j = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
-    pos = np.stack([(i.ravel() + 0.5) * l0, (j.ravel() + 0.5) * l0], -1)
+    shift = 0.25 + 0.5 * (j.ravel() % 2) if hexagonal else 0.5
+    pos = np.stack([(i.ravel() + shift) * dx, (j.ravel() + 0.5) * dy], -1)
     n = len(pos)
     rho, P, g = 1.4, 1.0, 1.4
     vel = np.stack([amp * np.sin(2 * np.pi * pos[:, 0]), 0 * pos[:, 0]], -1)
@@ -27,7 +32,7 @@ def standing_wave(material, nx=64, ny=12, amp=1e-3, cfl=0.25):
     )
     cfg = m.Config(dim=2, l0=l0, effects=(material,), cfl=cfl, dt_max=1.0)
     params = m.Params(gravity=(0.0, 0.0), gamma=g).astype(np.float64)
-    dom = m.Domain(box=(1.0, ny * l0), periodic=(True, True))
+    dom = m.Domain(box=(1.0, ny * dy), periodic=(True, True))
     return Scene(name="wave", config=cfg, domain=dom, params=params, state=st, t_end=1.0)
 
 
@@ -51,25 +56,41 @@ def measured_speed(scene, t_end=1.0):
         ]
     )
     # zero crossings of cos(omega t) are half a period apart: omega = pi / spacing, c = omega/k
+    measured_speed.transverse = max(float(np.abs(f.velocity[:, 1]).max()) for f in r.frames)
     return (np.pi / np.mean(np.diff(zc))) / k, zc
 
 
 def test_sound_speed_difference_form():
     """The consistent (difference-form) pressure force with the continuity density carries
-    sound at c = sqrt(gamma P/rho) to 2%."""
-    sc = standing_wave(fx.IdealGas(conservative=False))
+    sound at c = sqrt(gamma P/rho) to 2% (square lattice)."""
+    sc = standing_wave(fx.IdealGas(conservative=False), hexagonal=False)
     c, zc = measured_speed(sc)
     assert len(zc) >= 2
     assert c == pytest.approx(1.0, rel=0.02)
 
 
+@pytest.mark.parametrize("nx", [64, 128])
+def test_sound_speed_default_scheme(nx):
+    """The default scheme (conservative pressure force) on the shock tube's hexagonal lattice
+    carries sound at c = sqrt(gamma P/rho) to 2%, at 64 and 128 particles per wavelength
+    (measured 1.015 and 1.017), and the lattice stays put (no transverse motion)."""
+    sc = standing_wave(fx.IdealGas(), nx=nx)
+    c, zc = measured_speed(sc)
+    print(f"nx = {nx}: c = {c:.4f}, max |v_y| = {measured_speed.transverse:.2e}")
+    assert len(zc) >= 2
+    assert c == pytest.approx(1.0, rel=0.02)
+    assert measured_speed.transverse < 1e-3 * 1e-3  # a thousandth of the wave's amplitude
+
+
 @pytest.mark.xfail(
     strict=True,
-    reason="known defect (open issue): the conservative symmetric pressure force adds the "
-    "zeroth-order term 2 P_i sum_j v_j s_i r_ij w/r^2, a second density response on top of "
-    "the continuity density; measured c = 1.039 at re = 3.5 l0 (1.028 at 4.0)",
+    reason="known defect (open issue): on a square lattice the conservative symmetric "
+    "pressure force adds the zeroth-order term 2 P_i sum_j v_j s_i r_ij w/r^2 on top of the "
+    "continuity density's response (measured c = 1.039 at 64 per wavelength, 1.078 at 128, "
+    "where the square lattice also shears away); the shock tube therefore uses a hexagonal "
+    "lattice",
 )
-def test_sound_speed_default_conservative_form():
-    sc = standing_wave(fx.IdealGas())
+def test_sound_speed_conservative_form_square_lattice():
+    sc = standing_wave(fx.IdealGas(), hexagonal=False)
     c, zc = measured_speed(sc)
     assert c == pytest.approx(1.0, rel=0.02)

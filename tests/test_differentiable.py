@@ -99,17 +99,19 @@ def test_traced_run_that_cannot_finish_is_nan_not_wrong():
 
 @pytest.mark.slow
 def test_gradient_over_a_full_default_sod_run_is_finite_and_informative():
-    """Default Sod (100 particles along the tube) to t = 0.2, 180 steps: back-propagating through
+    """Default Sod (100 particles along the tube) to t = 0.2, 200 steps: back-propagating through
     the whole run neither blows up nor vanishes. The gradient of the density error agrees with a
     central difference of the same scheme (h = 0.01) within 5% for alpha and beta.
 
-    The steps are fixed here (dt = 0.2/180, close to the adaptive run's 172 steps) because a
+    The steps are fixed here (dt = 0.2/200, close to the adaptive run's 194 steps; 180 steps,
+    chosen for the square lattice's 172, exceed the CFL limit on the hexagonal lattice, and
+    there the beta gradient came out 11% from the difference) because a
     gradient is taken at frozen step sizes: with adaptive steps the finite difference also sees
     dt move with alpha (README, limits). Finer differences (h = 1e-3) scatter by ~10% about
     the gradient: the loss is rough on that scale (switch thresholds, transverse noise).
     """
     sc = m.scenes.shock_tube()
-    cfg = sc.config.replace(fixed_dt=True, dt_max=0.2 / 180, force_cfl=0.0, cg_tol=1e-12)
+    cfg = sc.config.replace(fixed_dt=True, dt_max=0.2 / 200, force_cfl=0.0, cg_tol=1e-12)
     sc = dataclasses.replace(sc, config=cfg)
     loss = _density_loss(sc, 0.2)
     p0 = sc.params

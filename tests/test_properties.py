@@ -38,18 +38,36 @@ def test_random_riemann_problems_stay_finite_and_positive(log_rho_ratio, log_p_r
     assert res.stats["cg_residual_max"] < 1e-7
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="open defect: a strong shock reflecting from a closed end drives light gas "
-    "particles through the frozen end block, which keeps its initial P = 1 while the gas "
-    "against it reaches P = 11-15 (t = 0.09), so the pressure force points into the block "
-    "(the same failure as LeBlanc's); found by the property test above with a longer end time",
-)
 def test_strong_shock_reflection_at_a_closed_end_stays_in_the_tube():
+    """A strong shock (rho ratio 10^1.5, P ratio 100) reflects from the closed left end: the gas
+    stays in the tube, positive, with total energy conserved to 1% (found by the property test
+    above with a longer end time; it once drove gas through the end block, see
+    ``effects._pair_factor``)."""
     sc = m.scenes.shock_tube(
         left=(1.0, 0.0, 1.0), right=(10**1.5, 0.0, 100.0), x0=0.35, resolution=30
     )
-    m.simulate(sc, 0.095)
+    res = m.simulate(sc, 0.095)
+    s = res.state
+    fluid = np.asarray(s.kind) == m.FLUID
+    xy = sc.physical_position(s.position)
+    gas, wall = xy[fluid], xy[~fluid]
+    # no gas particle has passed an end-block particle of its own row
+    same_row = np.abs(gas[:, None, 1] - wall[None, :, 1]) < 0.25 * sc.config.l0
+    left = wall[:, 0] < 0.5
+    beyond_left = same_row & left[None, :] & (gas[:, None, 0] < wall[None, :, 0])
+    beyond_right = same_row & ~left[None, :] & (gas[:, None, 0] > wall[None, :, 0])
+    assert not beyond_left.any() and not beyond_right.any()
+    assert np.min(np.asarray(s.density)[fluid]) > 0
+    assert np.min(np.asarray(s.pressure)[fluid]) > 0
+    # the reflected shock has compressed the gas at the end well beyond the incident state
+    assert np.max(np.asarray(s.density)[fluid]) > 2.0
+
+    def energy(st):
+        mass = np.asarray(st.mass)[fluid]
+        v = np.asarray(st.velocity)[fluid]
+        return float(np.sum(mass * (0.5 * np.sum(v * v, -1) + np.asarray(st.energy)[fluid])))
+
+    assert abs(energy(s) / energy(sc.state) - 1) < 0.01
 
 
 def test_float32_agrees_with_float64_on_sod():

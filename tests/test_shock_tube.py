@@ -45,12 +45,34 @@ def test_sod_conserves_mass_and_energy(sod):
     assert abs(e1 / e0 - 1) < 1e-3
 
 
+def test_sod_l1_density_converges_up_to_the_default_resolution(sod):
+    """L1(rho) falls from 25 to 50 to 100 particles along the tube, with a fitted log-log order
+    of at least 0.6 (measured 0.0423/0.0183/0.0149, order 0.75). Above the default resolution
+    the error stalls (0.0151 at 200, experiments/shock_tubes.py): the compressed and expanded
+    gas leaves the 1D lattice (README, limits), an open defect this test does not cover."""
+    scene100, result100 = sod
+    l1 = {}
+    for res in (25, 50):
+        sc = m.scenes.shock_tube(resolution=res)
+        l1[res] = shock_tube_errors(m.simulate(sc, 0.2).state, sc)["l1_density"]
+    l1[100] = shock_tube_errors(result100.state, scene100)["l1_density"]
+    print(l1)
+    res = np.array(sorted(l1))
+    err = np.array([l1[r] for r in res])
+    assert np.all(np.diff(err) < 0)
+    order = np.polyfit(np.log(1.0 / res), np.log(err), 1)[0]  # err ~ l0^order
+    assert order >= 0.6, order
+
+
 HARD = {
     # name: (closed domain, check shock position of this side within 5%)
     "toro3_blast_left": (True, "right_shock"),
     "toro4_blast_right": (True, "left_shock"),
     "einfeldt_123": (False, None),
     "toro5_shock_collision": (False, None),
+    # stable and conservative; its light gas is heated ahead of the shock at this resolution,
+    # so the shock position is reported (experiments/shock_tubes.py), not bounded
+    "leblanc": (True, None),
 }
 
 

@@ -23,6 +23,7 @@ def shock_tube(
     x_range=(0.0, 1.0),
     resolution: int = 100,
     rows: int = 12,
+    hexagonal: bool = True,
     wall_layers: int = 4,
     t_end: float | None = None,
     heat_conduction: bool = False,
@@ -30,10 +31,15 @@ def shock_tube(
 ) -> Scene:
     """A Riemann problem as a 2D particle strip (defaults: Sod 1978).
 
-    Particles sit on a square lattice of spacing ``l0 = (x_max - x_min)/resolution`` with equal
-    spacing on both sides and per-particle mass ``m = rho l0^2`` (METHOD.md section 4, option i);
-    the density follows the particles (continuity). The strip is ``rows`` particles high and
-    periodic across. Each end is a block of ``wall_layers`` layers of frozen gas particles
+    Particles sit on a hexagonal lattice (rows ``dy = dx sqrt(3)/2`` apart, odd rows shifted by
+    ``dx/2``) of spacing ``dx = (x_max - x_min)/resolution`` along the tube, with equal spacing
+    on both sides and per-particle mass ``m = rho dx dy`` (METHOD.md section 4, option i); the
+    kernel unit is ``l0 = sqrt(dx dy)``, the square lattice of the same particle volume. The
+    density follows the particles (continuity). The strip is ``rows`` particles high and
+    periodic across. The hexagonal lattice is the default because the conservative pressure
+    force is a pairwise repulsion, under which a square lattice shears away (a transverse
+    instability) and carries sound 4% fast; on the hexagonal one the acoustic test measures
+    1.015 c (``tests/test_acoustics.py``). Each end is a block of ``wall_layers`` layers of frozen gas particles
     holding that side's initial state and moving at its velocity: a closed wall when the side is
     at rest, a piston that sends no wave otherwise (so ``left``/``right`` with nonzero
     velocities, e.g. Einfeldt 123 or Toro's test 5, are the infinite-tube problem until a wave
@@ -45,8 +51,9 @@ def shock_tube(
       x0: diaphragm position, inside ``x_range``.
       x_range: ``(x_min, x_max)`` of the tube.
       resolution: particles along the tube (> 0).
-      rows: particles across the strip (>= 11 keeps jax-md's cell list; fewer is exact but
-        falls back to an O(N^2) neighbour search).
+      rows: particles across the strip (even for the hexagonal lattice; a narrow strip is
+        exact but falls back to jax-md's O(N^2) neighbour search).
+      hexagonal: hexagonal (default) or square lattice.
       t_end: end time (default 0.2, the Sod convention).
       heat_conduction: add the ``HeatConduction`` effect.
     """
@@ -65,12 +72,19 @@ def shock_tube(
         raise ValueError(f"rows must be an integer >= 1, got {rows!r}")
     if prob.t_end <= 0:
         raise ValueError(f"t_end must be > 0, got {prob.t_end}")
+    if hexagonal and rows % 2:
+        raise ValueError(
+            f"rows must be even for a hexagonal lattice (periodic across), got {rows}; "
+            "pass an even number or hexagonal=False"
+        )
     x_min, x_max = prob.x_range
-    l0 = (x_max - x_min) / resolution
+    dx = (x_max - x_min) / resolution  # spacing along the tube
+    dy = dx * np.sqrt(3.0) / 2.0 if hexagonal else dx  # spacing of the rows
+    l0 = float(np.sqrt(dx * dy))  # the square lattice of the same particle volume
     # Inflow: gas moving into the tube must already be there (upstream of x_min / x_max), so
     # that at t_end the particles still cover [x_min, x_max] with the infinite-tube solution.
-    ext_l = int(np.ceil(max(prob.left[1], 0.0) * prob.t_end / l0))
-    ext_r = int(np.ceil(max(-prob.right[1], 0.0) * prob.t_end / l0))
+    ext_l = int(np.ceil(max(prob.left[1], 0.0) * prob.t_end / dx))
+    ext_r = int(np.ceil(max(-prob.right[1], 0.0) * prob.t_end / dx))
     n_gas = resolution + ext_l + ext_r
     effects = [fx.IdealGas(), fx.ArtificialViscosity(), fx.ArtificialConductivity(), fx.Walls()]
     if heat_conduction:
@@ -80,11 +94,10 @@ def shock_tube(
         (n_gas + 2 * wall_layers) * rows, config, what=f"shock_tube(resolution={resolution})"
     )
     i = np.arange(n_gas + 2 * wall_layers) - wall_layers - ext_l
-    xs = x_min + (i + 0.5) * l0
-    ys = (np.arange(rows) + 0.5) * l0
-    X, Y = np.meshgrid(xs, ys, indexing="ij")
-    pos = np.stack([X.ravel(), Y.ravel()], -1)
-    ii = np.repeat(i, rows)
+    ii, jj = (a.ravel() for a in np.meshgrid(i, np.arange(rows), indexing="ij"))
+    # hexagonal: odd rows shifted half a spacing along the tube (rows offset by +-dx/4)
+    shift = 0.25 + 0.5 * (jj % 2) if hexagonal else 0.5
+    pos = np.stack([x_min + (ii + shift) * dx, (jj + 0.5) * dy], -1)
     on_left = pos[:, 0] < prob.x0
     rho = np.where(on_left, prob.left[0], prob.right[0])
     u = np.where(on_left, prob.left[1], prob.right[1])
@@ -92,18 +105,18 @@ def shock_tube(
     kind = np.where((ii < -ext_l) | (ii >= resolution + ext_r), WALL, FLUID).astype(np.int32)
     vel = np.stack([u, np.zeros_like(u)], -1)
     energy = p / ((gamma - 1) * rho)
-    mass = rho * l0**2
+    mass = rho * dx * dy
 
     # The end blocks move with their side's velocity (a piston moving with the far-field gas
     # sends no wave), so the box must hold where they will be at t_end.
     travel_l = max(-prob.left[1] * prob.t_end, 0.0)
     travel_r = max(prob.right[1] * prob.t_end, 0.0)
-    margin = 2.0 * l0
-    origin = (margin + travel_l - (x_min - (wall_layers + ext_l) * l0), 0.0)
+    margin = 2.0 * dx
+    origin = (margin + travel_l - (x_min - (wall_layers + ext_l) * dx), 0.0)
     pos = pos + np.asarray(origin)
     box = (
-        (n_gas + 2 * wall_layers) * l0 + 2 * margin + travel_l + travel_r,
-        rows * l0,
+        (n_gas + 2 * wall_layers) * dx + 2 * margin + travel_l + travel_r,
+        rows * dy,
     )
     domain = Domain(box=box, periodic=(False, True))
 
@@ -126,6 +139,7 @@ def shock_tube(
             x_range=list(map(float, x_range)),
             resolution=int(resolution),
             rows=int(rows),
+            hexagonal=bool(hexagonal),
         ),
     )
 
