@@ -100,15 +100,18 @@ def test_traced_run_that_cannot_finish_is_nan_not_wrong():
 @pytest.mark.slow
 def test_gradient_over_a_full_default_sod_run_is_finite_and_informative():
     """Default Sod (100 particles along the tube) to t = 0.2, 200 steps: back-propagating through
-    the whole run neither blows up nor vanishes. The gradient of the density error agrees with a
-    central difference of the same scheme (h = 0.01) within 5% for alpha and beta.
+    the whole run neither blows up nor vanishes. The gradient of the density error agrees within
+    5% for alpha and beta with the median of central differences of the same scheme at
+    h = 0.01, 0.02 and 0.04.
 
-    The steps are fixed here (dt = 0.2/200, close to the adaptive run's 194 steps; 180 steps,
-    chosen for the square lattice's 172, exceed the CFL limit on the hexagonal lattice, and
-    there the beta gradient came out 11% from the difference) because a
+    The steps are fixed here (dt = 0.2/200, close to the adaptive run's 194 steps) because a
     gradient is taken at frozen step sizes: with adaptive steps the finite difference also sees
-    dt move with alpha (README, limits). Finer differences (h = 1e-3) scatter by ~10% about
-    the gradient: the loss is rough on that scale (switch thresholds, transverse noise).
+    dt move with alpha (README, limits). The loss is rough on the scale of these differences
+    (switch thresholds, neighbour changes): one difference alone scatters by up to 16% about
+    the gradient (measured on the hexagonal lattice, dL/dbeta: AD -4.59e-6 against -4.96e-6,
+    -4.62e-6 and -4.64e-6 at h = 0.01, 0.02, 0.04; dL/dalpha: AD -9.75e-6 against -9.71e-6,
+    -8.18e-6, -9.72e-6), so a single-h check measures that scatter, not the gradient; the
+    median of three is robust to one outlier.
     """
     sc = m.scenes.shock_tube()
     cfg = sc.config.replace(fixed_dt=True, dt_max=0.2 / 200, force_cfl=0.0, cg_tol=1e-12)
@@ -117,19 +120,21 @@ def test_gradient_over_a_full_default_sod_run_is_finite_and_informative():
     p0 = sc.params
 
     def f(a, b):
-        return loss(p0.replace(av_alpha=a, av_beta=b))
+        return float(loss(p0.replace(av_alpha=a, av_beta=b)))
 
-    ga, gb = jax.grad(f, argnums=(0, 1))(1.0, 2.0)
-    h = 0.01
-    fa = (f(1.0 + h, 2.0) - f(1.0 - h, 2.0)) / (2 * h)
-    fb = (f(1.0, 2.0 + h) - f(1.0, 2.0 - h)) / (2 * h)
-    print(
-        f"full Sod: dL/dalpha AD {float(ga):.5e} FD {float(fa):.5e}; "
-        f"dL/dbeta AD {float(gb):.5e} FD {float(fb):.5e}"
+    ga, gb = (
+        float(g)
+        for g in jax.grad(lambda a, b: loss(p0.replace(av_alpha=a, av_beta=b)), argnums=(0, 1))(
+            1.0, 2.0
+        )
     )
-    assert np.isfinite(float(ga)) and np.isfinite(float(gb))
-    assert abs(float(ga - fa)) <= 0.05 * abs(float(fa))
-    assert abs(float(gb - fb)) <= 0.05 * abs(float(fb))
+    hs = (0.01, 0.02, 0.04)
+    fa = [(f(1.0 + h, 2.0) - f(1.0 - h, 2.0)) / (2 * h) for h in hs]
+    fb = [(f(1.0, 2.0 + h) - f(1.0, 2.0 - h)) / (2 * h) for h in hs]
+    print(f"full Sod: dL/dalpha AD {ga:.5e} FD {fa}; dL/dbeta AD {gb:.5e} FD {fb}")
+    assert np.isfinite(ga) and np.isfinite(gb)
+    assert abs(ga - np.median(fa)) <= 0.05 * abs(np.median(fa))
+    assert abs(gb - np.median(fb)) <= 0.05 * abs(np.median(fb))
 
 
 @pytest.mark.slow
