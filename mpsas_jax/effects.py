@@ -247,7 +247,7 @@ class IdealGas(Material):
 
     def _wall_energy(self, ctx, rho, energy):
         """Fixed (wall) particles take the Shepard average of the gas pressure around them,
-        ``P_w = sum_f w_wf P_f / sum_f w_wf`` over moving neighours ``f`` (the gas's own kernel),
+        ``P_w = sum_f w_wf P_f / sum_f w_wf`` over moving neighbours ``f`` (the gas's own kernel),
         at their own (fixed) density and volume: ``e_w = P_w / ((gamma - 1) rho_w)``. A wall out
         of reach of the gas keeps its state."""
         gm1 = ctx.params.gamma - 1.0
@@ -370,8 +370,8 @@ class ArtificialViscosity(Effect):
     ``q_ij = -alpha_ij cbar mu_ij + beta_ij mu_ij^2`` for approaching pairs
     (``u_ij . r_ij < 0``), with ``mu_ij = h u_ij . r_ij / (r_ij^2 + 0.01 h^2)``,
     ``h = smoothing * l0`` and ``cbar`` the mean sound speed. It acts as the pairwise repulsion
-    ``a_i = -(d/n0) sum_j f_ij q_ij (x_j - x_i) w_ij / r_ij^2``, ``f_ij`` the volume (gas) or mass pair factor of ``_pair_factor``
-    (antisymmetric in ``m_i a_i``), and heats by
+    ``a_i = -(d/n0) sum_j f_ij q_ij (x_j - x_i) w_ij / r_ij^2`` with ``f_ij`` the volume (gas) or
+    mass pair factor of ``_pair_factor`` (antisymmetric in ``m_i a_i``), and heats by
     ``de_i/dt = (d/(2 n0)) sum_j f_ij q_ij (u_i - u_j)_mid . (x_j - x_i) w_ij / r_ij^2`` with the
     mid-step velocities, so that the kinetic energy it removes is the heat it adds, exactly.
 

@@ -6,6 +6,16 @@ import numpy as np
 from mpsas_jax.neighbors import Domain, NeighborSearch, build_pairs
 
 
+def total_energy(state):
+    """Kinetic plus internal energy of the fluid particles, ``sum m (|u|^2/2 + e)``."""
+    import mpsas_jax as m
+
+    f = np.asarray(state.kind) == m.FLUID
+    mass = np.asarray(state.mass)[f]
+    v = np.asarray(state.velocity)[f]
+    return float(np.sum(mass * (0.5 * np.sum(v * v, -1) + np.asarray(state.energy)[f])))
+
+
 def lattice(dim, n, l0=1.0, jitter=0.0, seed=0):
     axes = [np.arange(n) * l0] * dim
     pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, dim)

@@ -5,19 +5,15 @@ import pytest
 
 import mpsas_jax as m
 from mpsas_jax import effects as fx
-from mpsas_jax.scenes import Scene, make_state
+from mpsas_jax.scenes import Scene, make_state, strip_lattice
 
 
 def standing_wave(material, nx=64, ny=12, amp=1e-3, cfl=0.25, hexagonal=True):
     """u = amp sin(2 pi x) in a periodic strip of gas with rho = 1.4, P = 1 (so c = 1), on the
     shock tube's lattice: hexagonal (default) or square, ``nx`` particles per wavelength along
     each row and ``ny`` rows."""
-    dx = 1.0 / nx
-    dy = dx * np.sqrt(3.0) / 2.0 if hexagonal else dx
-    l0 = np.sqrt(dx * dy)
-    i, j = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
-    shift = 0.25 + 0.5 * (j.ravel() % 2) if hexagonal else 0.5
-    pos = np.stack([(i.ravel() + shift) * dx, (j.ravel() + 0.5) * dy], -1)
+    pos, _, dy = strip_lattice(np.arange(nx), ny, 1.0 / nx, hexagonal)
+    l0 = np.sqrt(dy / nx)
     n = len(pos)
     rho, P, g = 1.4, 1.0, 1.4
     vel = np.stack([amp * np.sin(2 * np.pi * pos[:, 0]), 0 * pos[:, 0]], -1)

@@ -3,6 +3,7 @@ float32 agrees with float64 on Sod."""
 
 import numpy as np
 import pytest
+from helpers import total_energy
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
@@ -61,13 +62,7 @@ def test_strong_shock_reflection_at_a_closed_end_stays_in_the_tube():
     assert np.min(np.asarray(s.pressure)[fluid]) > 0
     # the reflected shock has compressed the gas at the end well beyond the incident state
     assert np.max(np.asarray(s.density)[fluid]) > 2.0
-
-    def energy(st):
-        mass = np.asarray(st.mass)[fluid]
-        v = np.asarray(st.velocity)[fluid]
-        return float(np.sum(mass * (0.5 * np.sum(v * v, -1) + np.asarray(st.energy)[fluid])))
-
-    assert abs(energy(s) / energy(sc.state) - 1) < 0.01
+    assert abs(total_energy(s) / total_energy(sc.state) - 1) < 0.01
 
 
 def test_float32_agrees_with_float64_on_sod():

@@ -6,17 +6,11 @@ stability, positivity, conservation and CG convergence at a modest resolution.
 
 import numpy as np
 import pytest
+from helpers import total_energy
 
 import mpsas_jax as m
 from mpsas_jax import riemann
 from mpsas_jax.validation import shock_tube_errors
-
-
-def _total_energy(state):
-    f = np.asarray(state.kind) == m.FLUID
-    mass = np.asarray(state.mass)[f]
-    v = np.asarray(state.velocity)[f]
-    return float(np.sum(mass * (0.5 * np.sum(v * v, -1) + np.asarray(state.energy)[f])))
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +35,7 @@ def test_sod_conserves_mass_and_energy(sod):
     scene, result = sod
     # particle masses never change: mass is conserved exactly
     assert np.array_equal(np.asarray(result.state.mass), np.asarray(scene.state.mass))
-    e0, e1 = _total_energy(scene.state), _total_energy(result.state)
+    e0, e1 = total_energy(scene.state), total_energy(result.state)
     assert abs(e1 / e0 - 1) < 1e-3
 
 
@@ -92,7 +86,7 @@ def test_hard_case_stays_stable(name):
     assert result.stats["cg_residual_max"] < 10 * scene.config.tolerance(np.float64)
     closed, side = HARD[name]
     if closed:
-        assert abs(_total_energy(st) / _total_energy(scene.state) - 1) < 0.01
+        assert abs(total_energy(st) / total_energy(scene.state) - 1) < 0.01
     if side:
         err = shock_tube_errors(st, scene)
         travel = abs(err["exact_waves"][side] - prob.x0)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from .base import Scene as Scene
 from .base import make_state as make_state
+from .base import strip_lattice as strip_lattice
 from .gas import shock_tube as shock_tube
 from .gas import shock_tube_for as shock_tube_for
 from .liquid import DamBreakReference as DamBreakReference

@@ -11,7 +11,7 @@ from ..config import Config
 from ..neighbors import Domain
 from ..state import DUMMY, FLUID, WALL, Params, State
 
-__all__ = ["Scene", "make_state", "tank_walls"]
+__all__ = ["Scene", "make_state", "tank_walls", "strip_lattice"]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -90,6 +90,20 @@ def make_state(position, velocity, density, pressure, energy, mass, kind, alpha=
         kind=np.asarray(kind, np.int32),
         time=np.asarray(0.0, f),
     )
+
+
+def strip_lattice(columns, rows: int, dx: float, hexagonal: bool = True):
+    """Lattice points of a 2D strip: column indices ``columns`` along x, ``rows`` rows.
+
+    Hexagonal (default): rows ``dy = dx sqrt(3)/2`` apart, even rows at ``x = (i + 1/4) dx`` and
+    odd rows at ``(i + 3/4) dx`` (``rows`` must be even for a strip periodic across); square:
+    ``dy = dx``, ``x = (i + 1/2) dx``. Returns ``(points (M, 2), column index (M,), dy)``; the
+    square lattice of the same particle volume has spacing ``sqrt(dx dy)``.
+    """
+    ii, jj = (a.ravel() for a in np.meshgrid(np.asarray(columns), np.arange(rows), indexing="ij"))
+    dy = dx * np.sqrt(3.0) / 2.0 if hexagonal else dx
+    shift = 0.25 + 0.5 * (jj % 2) if hexagonal else 0.5
+    return np.stack([(ii + shift) * dx, (jj + 0.5) * dy], -1), ii, dy
 
 
 def tank_walls(width: float, height: float, l0: float, wall_layers: int, dummy_layers: int):

@@ -10,7 +10,7 @@ from ..neighbors import Domain
 from ..resources import check_memory
 from ..riemann import RiemannProblem
 from ..state import FLUID, WALL, Params
-from .base import Scene, make_state
+from .base import Scene, make_state, strip_lattice
 
 __all__ = ["shock_tube", "shock_tube_for"]
 
@@ -39,8 +39,8 @@ def shock_tube(
     periodic across. The hexagonal lattice is the default because the conservative pressure
     force is a pairwise repulsion, under which a square lattice shears away (a transverse
     instability) and carries sound 4% fast; on the hexagonal one the acoustic test measures
-    1.015 c (``tests/test_acoustics.py``). Each end is a block of ``wall_layers`` layers of frozen gas particles
-    holding that side's initial state and moving at its velocity: a closed wall when the side is
+    1.015 c (``tests/test_acoustics.py``). Each end is a block of ``wall_layers`` layers of gas
+    particles holding that side's initial density and moving at its velocity: a closed wall when the side is
     at rest, a piston that sends no wave otherwise (so ``left``/``right`` with nonzero
     velocities, e.g. Einfeldt 123 or Toro's test 5, are the infinite-tube problem until a wave
     reaches an end).
@@ -79,13 +79,15 @@ def shock_tube(
         )
     x_min, x_max = prob.x_range
     dx = (x_max - x_min) / resolution  # spacing along the tube
-    dy = dx * np.sqrt(3.0) / 2.0 if hexagonal else dx  # spacing of the rows
-    l0 = float(np.sqrt(dx * dy))  # the square lattice of the same particle volume
     # Inflow: gas moving into the tube must already be there (upstream of x_min / x_max), so
     # that at t_end the particles still cover [x_min, x_max] with the infinite-tube solution.
     ext_l = int(np.ceil(max(prob.left[1], 0.0) * prob.t_end / dx))
     ext_r = int(np.ceil(max(-prob.right[1], 0.0) * prob.t_end / dx))
     n_gas = resolution + ext_l + ext_r
+    i = np.arange(n_gas + 2 * wall_layers) - wall_layers - ext_l
+    pos, ii, dy = strip_lattice(i, rows, dx, hexagonal)
+    pos[:, 0] += x_min
+    l0 = float(np.sqrt(dx * dy))  # the square lattice of the same particle volume
     effects = [fx.IdealGas(), fx.ArtificialViscosity(), fx.ArtificialConductivity(), fx.Walls()]
     if heat_conduction:
         effects.append(fx.HeatConduction())
@@ -93,11 +95,6 @@ def shock_tube(
     check_memory(
         (n_gas + 2 * wall_layers) * rows, config, what=f"shock_tube(resolution={resolution})"
     )
-    i = np.arange(n_gas + 2 * wall_layers) - wall_layers - ext_l
-    ii, jj = (a.ravel() for a in np.meshgrid(i, np.arange(rows), indexing="ij"))
-    # hexagonal: odd rows shifted half a spacing along the tube (rows offset by +-dx/4)
-    shift = 0.25 + 0.5 * (jj % 2) if hexagonal else 0.5
-    pos = np.stack([x_min + (ii + shift) * dx, (jj + 0.5) * dy], -1)
     on_left = pos[:, 0] < prob.x0
     rho = np.where(on_left, prob.left[0], prob.right[0])
     u = np.where(on_left, prob.left[1], prob.right[1])
