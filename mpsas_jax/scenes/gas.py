@@ -84,9 +84,7 @@ def shock_tube(
     ext_l = int(np.ceil(max(prob.left[1], 0.0) * prob.t_end / dx))
     ext_r = int(np.ceil(max(-prob.right[1], 0.0) * prob.t_end / dx))
     n_gas = resolution + ext_l + ext_r
-    i = np.arange(n_gas + 2 * wall_layers) - wall_layers - ext_l
-    pos, ii, dy = strip_lattice(i, rows, dx, hexagonal)
-    pos[:, 0] += x_min
+    dy = dx * np.sqrt(3.0) / 2.0 if hexagonal else dx  # row spacing (as strip_lattice)
     l0 = float(np.sqrt(dx * dy))  # the square lattice of the same particle volume
     effects = [fx.IdealGas(), fx.ArtificialViscosity(), fx.ArtificialConductivity(), fx.Walls()]
     if heat_conduction:
@@ -95,6 +93,10 @@ def shock_tube(
     check_memory(
         (n_gas + 2 * wall_layers) * rows, config, what=f"shock_tube(resolution={resolution})"
     )
+    # the lattice only after the memory check: a too-fine request must fail before allocating
+    i = np.arange(n_gas + 2 * wall_layers) - wall_layers - ext_l
+    pos, ii, _ = strip_lattice(i, rows, dx, hexagonal)
+    pos[:, 0] += x_min
     on_left = pos[:, 0] < prob.x0
     rho = np.where(on_left, prob.left[0], prob.right[0])
     u = np.where(on_left, prob.left[1], prob.right[1])
