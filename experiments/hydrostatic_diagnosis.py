@@ -1,20 +1,25 @@
-"""Where the hydrostatic tank goes unstable: the tank against the same water without side walls.
+"""Why the resting tank went unstable, and what is left: lattices, side walls and noise.
 
-Three set-ups, all the default ``hydrostatic()`` water (0.2 m x 0.2 m, 20 particles over the
-depth, the same effects and parameters):
+The default ``hydrostatic()`` water (0.2 m deep, 20 rows) with the default liquid model
+(``Walls(neumann=True)``), in these set-ups, each run in segments of 0.1 s to 1 s (or until it
+fails), recording the largest fluid speed over ``sqrt(g H)`` and the bottom pressure over
+``rho g H``:
 
-* ``tank``: the scene itself (bottom and side walls, open top);
-* ``periodic``: the side walls removed and the box periodic across (a bottom wall only);
-* ``periodic_lid``: as ``periodic`` with the bottom wall mirrored above the water as a lid;
-* ``closed_tank``: the tank with its side walls cut at the water line and the bottom block
-  (walls, dummies and corners) mirrored above the water as a lid, so the water fills a closed
-  box and has no free surface (``FreeSurface`` left out: no particle is on a surface). It tells
-  whether the side walls alone, without the contact line where the surface meets them, seed
-  the instability.
+* ``tank`` / ``tank_square``: the scene on its default hexagonal lattice / on the square one;
+* ``periodic_hex`` / ``periodic_square``: the side walls removed, periodic across (bottom wall
+  only);
+* ``periodic_hex_noise``: ``periodic_hex`` started with random velocities of 1% of
+  ``sqrt(g H)`` (what the hexagonal lattice does with particle-scale noise).
 
-Each runs in segments of 0.1 s to 1 s (or until it fails); after each segment it records the
-largest fluid speed over ``sqrt(g H)`` and the bottom pressure over ``rho g H``. Writes
-``experiments/hydrostatic_diagnosis.json`` and ``hydrostatic_diagnosis.png``::
+And the test that identified the cause: the periodic square layer relaxed with damping
+(velocities scaled by 0.9 after every step, 3 x 1500 steps at the scene's ``dt``), recording the
+largest speed and the mean horizontal offset between neighbouring rows (0 on the square
+lattice, ``l0/2`` for staggered rows). A resting square lattice under the stabilised-gradient
+pressure force (a pairwise repulsion) is not in a stable equilibrium: even damped, it slides
+into staggered rows; inside side walls that cannot happen uniformly, and it became the
+circulation that ended the tank at 0.3-0.4 s.
+
+Writes ``experiments/hydrostatic_diagnosis.json`` and ``hydrostatic_diagnosis.png``::
 
     python experiments/hydrostatic_diagnosis.py
 """
@@ -49,45 +54,18 @@ def _select(state, keep):
     )
 
 
-def periodic(scene, lid=False):
-    """The scene's water and bottom wall, periodic across (no side walls); optionally a lid."""
+def periodic(scene):
+    """The scene's water and bottom wall, periodic across (no side walls)."""
     st = scene.state
     x = np.asarray(st.position) - np.asarray(scene.origin)
-    width, depth = scene.reference.width, scene.reference.depth
+    width = scene.reference.width
     keep = (x[:, 0] > 0) & (x[:, 0] < width)
     new = _select(st, keep)
     pos = np.asarray(new.position) - np.asarray(scene.origin)
-    if lid:
-        bottom = pos[:, 1] < 0
-        top = _select(new, bottom)
-        top_pos = pos[bottom].copy()
-        top_pos[:, 1] = depth - top_pos[:, 1]
-        new = jax.tree_util.tree_map(
-            lambda a, b: jnp.concatenate([a, b]) if getattr(a, "ndim", 0) >= 1 else a, new, top
-        )
-        pos = np.concatenate([pos, top_pos])
     pos[:, 1] += scene.origin[1]
     new = new.replace(position=jnp.asarray(pos))
     domain = m.Domain(box=(width, scene.domain.box[1]), periodic=(True, False))
     return dataclasses.replace(scene, state=new, domain=domain, origin=(0.0, scene.origin[1]))
-
-
-def closed(scene):
-    """The tank closed by a lid: side walls cut at the water line, the bottom block mirrored."""
-    st = scene.state
-    x = np.asarray(st.position) - np.asarray(scene.origin)
-    depth = scene.reference.depth
-    below = _select(st, x[:, 1] < depth)
-    lid = _select(st, x[:, 1] < 0)
-    lid_pos = x[x[:, 1] < 0].copy()
-    lid_pos[:, 1] = depth - lid_pos[:, 1]
-    lid = lid.replace(position=jnp.asarray(lid_pos + np.asarray(scene.origin)))
-    new = jax.tree_util.tree_map(
-        lambda a, b: jnp.concatenate([a, b]) if getattr(a, "ndim", 0) >= 1 else a, below, lid
-    )
-    effects = tuple(e for e in scene.config.effects if not isinstance(e, m.effects.FreeSurface))
-    config = dataclasses.replace(scene.config, effects=effects)
-    return dataclasses.replace(scene, state=new, config=config)
 
 
 def history(scene, t_end=1.0, segment=0.1):
@@ -110,32 +88,95 @@ def history(scene, t_end=1.0, segment=0.1):
     return {"history": rows, "error": error}
 
 
+def noisy(scene, amplitude, seed=0):
+    """The scene with random fluid velocities of ``amplitude sqrt(g H)`` (per component)."""
+    rng = np.random.default_rng(seed)
+    fluid = np.asarray(scene.state.kind) == m.FLUID
+    u = np.zeros((scene.num_particles, 2))
+    u[fluid] = rng.normal(size=(fluid.sum(), 2)) * amplitude * np.sqrt(9.81 * scene.reference.depth)
+    return dataclasses.replace(scene, state=scene.state.replace(velocity=jnp.asarray(u)))
+
+
+def damped_relaxation(scene, rounds=3, steps=1500, damping=0.9):
+    """Relax the scene with its own step, scaling velocities by ``damping`` after each step."""
+    from mpsas_jax.rollout import neighbor_search
+    from mpsas_jax.step import make_step, stable_dt
+
+    state = jax.tree_util.tree_map(jnp.asarray, scene.state)
+    search = neighbor_search(scene.config, scene.domain)
+    step = make_step(scene.config, scene.domain)
+    dt = stable_dt(scene.config, state, scene.params)
+    fluid = np.asarray(state.kind) == m.FLUID
+    l0 = scene.config.l0
+    rows0 = np.round((np.asarray(state.position)[:, 1] - scene.origin[1]) / l0 - 0.5).astype(int)
+
+    def body(s, idx):
+        new, _ = step(s, idx, scene.params, dt)
+        new = new.replace(velocity=damping * new.velocity, time=s.time)
+        return new, jnp.max(jnp.abs(jnp.where(fluid[:, None], new.velocity, 0.0)))
+
+    out = []
+    for k in range(rounds):
+        nbrs = search.allocate(state.position)
+        run = jax.jit(lambda s, idx: jax.lax.scan(lambda c, _: body(c, idx), s, None, length=steps))
+        state, vmax = run(state, nbrs.idx)
+        x = np.asarray(state.position)[:, 0]
+        offs = []
+        for r in range(rows0[fluid].max()):
+            a = np.sort(x[fluid & (rows0 == r)] % l0)
+            b = np.sort(x[fluid & (rows0 == r + 1)] % l0)
+            d = np.abs(np.median(a) - np.median(b))
+            offs.append(min(d, l0 - d) / l0)
+        out.append(
+            {
+                "steps": steps * (k + 1),
+                "max_speed_end_over_sqrt_gH": float(vmax[-1])
+                / np.sqrt(9.81 * scene.reference.depth),
+                "mean_row_offset_over_l0": float(np.mean(offs)),
+            }
+        )
+        print("  damped:", out[-1])
+    return out
+
+
 def main():
-    base = m.scenes.hydrostatic()
+    hexa = m.scenes.hydrostatic()
+    square = m.scenes.hydrostatic(hexagonal=False)
     setups = {
-        "tank": base,
-        "periodic": periodic(base),
-        "periodic_lid": periodic(base, lid=True),
-        "closed_tank": closed(base),
+        "tank": hexa,
+        "tank_square": square,
+        "periodic_hex": periodic(hexa),
+        "periodic_square": periodic(square),
+        "periodic_hex_noise": noisy(periodic(hexa), 0.01),
     }
     out = {}
     for name, sc in setups.items():
         print(name, sc.num_particles, "particles")
         out[name] = history(sc)
         out[name]["particles"] = sc.num_particles
+    print("periodic_square, damped relaxation")
+    out["periodic_square_damped"] = damped_relaxation(periodic(square))
     (HERE / "hydrostatic_diagnosis.json").write_text(json.dumps(out, indent=2))
-    fig, ax = plt.subplots(1, 2, figsize=(10, 3.6))
+    fig, ax = plt.subplots(1, 3, figsize=(15, 3.8))
     for name, rec in out.items():
+        if name.endswith("damped"):
+            continue
         t = [r["t"] for r in rec["history"]]
         ax[0].semilogy(t, [r["max_speed_over_sqrt_gH"] for r in rec["history"]], "o-", label=name)
         ax[1].plot(t, [r["bottom_p"] for r in rec["history"]], "o-", label=name)
     ax[0].axhline(0.05, color="k", ls=":", lw=1)
     ax[0].set_xlabel("t (s)")
     ax[0].set_ylabel("max |u| / sqrt(gH)")
-    ax[0].legend()
+    ax[0].legend(fontsize=7)
     ax[1].set_xlabel("t (s)")
     ax[1].set_ylabel("bottom pressure / rho g H")
-    fig.suptitle("hydrostatic water: with side walls (tank, closed tank) and periodic across")
+    ax[1].set_ylim(0.5, 1.5)
+    d = out["periodic_square_damped"]
+    ax[2].plot([r["steps"] for r in d], [r["mean_row_offset_over_l0"] for r in d], "o-")
+    ax[2].set_xlabel("damped steps")
+    ax[2].set_ylabel("mean offset of neighbouring rows / l0")
+    ax[2].set_title("periodic square layer, damped: rows stagger")
+    fig.suptitle("resting water: hexagonal and square lattices, with and without side walls")
     fig.tight_layout()
     fig.savefig(HERE / "hydrostatic_diagnosis.png", dpi=110)
     print("wrote", HERE / "hydrostatic_diagnosis.json")

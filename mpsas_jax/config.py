@@ -36,6 +36,9 @@ class Config:
       cg_maxiter: CG iteration cap; a solve that ends above ``cg_check * cg_tol`` is reported.
       cg_check: factor on ``cg_tol`` above which a solve counts as not converged.
       skin: Verlet skin of the neighbour list, in ``l0``.
+      hexagonal: the scene starts on a hexagonal lattice (2D), so ``n0``, ``lambda`` and the
+        free-surface neighbour count are measured on that lattice
+        (:func:`mpsas_jax.kernel.lattice_constants`); ``l0`` is then ``sqrt(dx dy)``.
       capacity_multiplier: spare neighbour-buffer capacity at allocation.
       chunk_steps: steps per compiled chunk between host checks (overflow, NaN, progress).
       min_spacing: at the start of a run, two particles closer than ``min_spacing * l0`` are
@@ -58,6 +61,7 @@ class Config:
     cg_maxiter: int = 2000
     cg_check: float = 10.0
     skin: float = 0.3
+    hexagonal: bool = False
     capacity_multiplier: float = 1.3
     chunk_steps: int = 50
     min_spacing: float = 0.25
@@ -129,15 +133,15 @@ class Config:
     # Lattice constants (host floats; they depend only on static fields).
     @property
     def n0(self) -> float:
-        return lattice_constants(self.dim, self.re_density)[0]
+        return lattice_constants(self.dim, self.re_density, self.hexagonal)[0]
 
     @property
     def n0_laplacian(self) -> float:
-        return lattice_constants(self.dim, self.re_laplacian)[0]
+        return lattice_constants(self.dim, self.re_laplacian, self.hexagonal)[0]
 
     @property
     def lam(self) -> float:
-        return lattice_constants(self.dim, self.re_laplacian)[1] * self.l0**2
+        return lattice_constants(self.dim, self.re_laplacian, self.hexagonal)[1] * self.l0**2
 
     @property
     def cutoff(self) -> float:

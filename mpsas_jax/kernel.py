@@ -34,19 +34,35 @@ def weight(r2, re):
 
 
 @functools.lru_cache(maxsize=64)
-def lattice_constants(dim: int, re_over_l0: float) -> tuple[float, float, int]:
+def lattice_constants(
+    dim: int, re_over_l0: float, hexagonal: bool = False
+) -> tuple[float, float, int]:
     """``(n0, lambda/l0^2, neighbour count)`` on a perfect lattice of unit spacing.
 
     Example (``../shared/METHOD.md``, table 1): ``lattice_constants(2, 2.1)`` is
     ``(6.5397, 1.3884, 12)`` to four decimals.
+
+    With ``hexagonal=True`` (2D only) the lattice is hexagonal (triangular): rows
+    ``dy = dx sqrt(3)/2`` apart, every other row shifted by ``dx/2``, with the unit ``l0`` the
+    spacing of the square lattice of the same particle area, ``l0 = sqrt(dx dy)``
+    (``dx = (4/3)^(1/4) l0 = 1.0746 l0``), as the shock tube's and the hexagonal tank's
+    lattices use it.
     """
     if dim not in (1, 2, 3):
         raise ValueError(f"dim must be 1, 2 or 3, got {dim}")
     if not re_over_l0 > 0:
         raise ValueError(f"kernel radius re/l0 must be > 0, got {re_over_l0}")
-    m = int(np.ceil(re_over_l0)) + 1
-    axes = [np.arange(-m, m + 1, dtype=np.float64)] * dim
-    pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, dim)
+    if hexagonal and dim != 2:
+        raise ValueError(f"a hexagonal lattice is 2D only, got dim={dim}")
+    m = int(np.ceil(re_over_l0)) + 2
+    if hexagonal:
+        dx = (4.0 / 3.0) ** 0.25
+        dy = dx * np.sqrt(3.0) / 2.0
+        ii, jj = (a.ravel() for a in np.meshgrid(np.arange(-m, m + 1), np.arange(-m, m + 1)))
+        pts = np.stack([(ii + 0.5 * (jj % 2)) * dx, jj * dy], -1)
+    else:
+        axes = [np.arange(-m, m + 1, dtype=np.float64)] * dim
+        pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, dim)
     r = np.sqrt((pts**2).sum(-1))
     sel = (r > 0) & (r < re_over_l0)
     w = re_over_l0 / r[sel] - 1.0

@@ -199,16 +199,18 @@ def make_step(config: Config, domain: Domain):
                     sources.append(e.pressure_source(ctx))
             lap_coef = 2 * config.dim / (config.lam * config.n0_laplacian)
             coupling = lap_coef * w_l * solid[:, None]
+            wall = config.get(Walls)
             if walls:
-                # Wall particles couple to fluid only (no wall-wall edges): a wall's pressure is
-                # the fluid's, extrapolated through its own row, and the walls do not conduct
-                # pressure among themselves (which would dilute the hydrostatic head).
-                fluid_f = (~fixed).astype(coupling.dtype)
-                coupling = coupling * jnp.maximum(fluid_f[:, None], pairs.gather(fluid_f))
+                # a wall's pressure is the fluid's, carried through its own row (Walls.couple)
+                coupling = wall.couple(ctx, coupling, dirichlet)
                 solid = solid * jnp.where(fixed, jnp.sum(coupling, -1) > 0, True)
             kappa = material.kappa(ctx, p_star) * solid
-            div_u = material.divergence(ctx, u_star)
+            div_u = wall.divergence(ctx, u_star) if walls else material.divergence(ctx, u_star)
             rhs = kappa * p_star - div_u / dt + _sum(sources, p_star)
+            if walls:
+                wall_rhs = wall.wall_rows(ctx, coupling, kappa, p_star)
+                if wall_rhs is not None:
+                    rhs = jnp.where(fixed, wall_rhs, rhs)
             active = solid * (1.0 - dirichlet.astype(solid.dtype))
             system = PressureSystem(
                 j=pairs.j, coupling=coupling, kappa=kappa, active=active, rhs=rhs * active

@@ -22,6 +22,7 @@ __all__ = [
     "dam_break_front",
     "front_deviation",
     "bottom_pressure",
+    "surface_flags",
 ]
 
 
@@ -95,7 +96,9 @@ def shock_tube_errors(state, scene, t=None) -> dict:
 
 
 def dam_break_front(state_or_frame, scene, min_neighbours: int = 0) -> float:
-    """Surge front ``Z``: largest ``x`` of fluid particles from the back wall (+ ``l0/2``).
+    """Surge front ``Z``: largest ``x`` of fluid particles from the back wall, plus the
+    scene's ``reference.front_offset`` (the outermost particle's distance from the column face at
+    the start: ``dx/4`` on the hexagonal lattice, ``l0/2`` on the square one).
 
     ``min_neighbours = 0`` is METHOD.md's measure (every fluid particle counts, so one droplet
     thrown ahead sets the front). With ``min_neighbours = k`` only particles with at least ``k``
@@ -130,7 +133,8 @@ def dam_break_front(state_or_frame, scene, min_neighbours: int = 0) -> float:
         x = x[count >= min_neighbours]
         if x.size == 0:
             return float("nan")
-    return float(x[:, 0].max() + 0.5 * l0)
+    offset = getattr(scene.reference, "front_offset", 0.0) or 0.5 * l0
+    return float(x[:, 0].max() + offset)
 
 
 def dam_break_front_errors(frames, scene) -> dict:
@@ -187,3 +191,30 @@ def bottom_pressure(state_or_frame, scene, layer: float = 1.0) -> float:
     y = scene.physical_position(state_or_frame.position)[:, 1]
     sel = fluid & (y < layer * scene.config.l0)
     return float(np.asarray(state_or_frame.pressure)[sel].mean())
+
+
+def surface_flags(state_or_frame, scene) -> np.ndarray:
+    """``(N,)`` bool: the particles :class:`~mpsas_jax.effects.FreeSurface` would hold at
+    ``p = 0`` in this state (number density below ``beta n0`` or fewer than
+    ``count_ratio N0`` neighbours within ``re``, METHOD.md section 5); dummies are never
+    flagged. Uses the scene's ``FreeSurface`` thresholds (defaults if it has none)."""
+    import jax.numpy as jnp
+
+    from . import operators as ops
+    from .effects import FreeSurface
+    from .kernel import lattice_constants
+    from .neighbors import build_pairs
+    from .rollout import neighbor_search
+    from .state import DUMMY
+
+    config = scene.config
+    fs = config.get(FreeSurface) or FreeSurface()
+    pos = jnp.asarray(state_or_frame.position)
+    nbrs = neighbor_search(config, scene.domain).allocate(pos)
+    pairs = build_pairs(pos, nbrs.idx, scene.domain)
+    w = ops.pair_weights(pairs, config.re_density * config.l0)
+    n = np.asarray(ops.number_density(w))
+    count = np.asarray(jnp.sum(w > 0, axis=-1))
+    n_count0 = lattice_constants(config.dim, config.re_density, config.hexagonal)[2]
+    low = (n < fs.beta * config.n0) | (count < fs.count_ratio * n_count0)
+    return low & (np.asarray(state_or_frame.kind) != DUMMY)

@@ -17,11 +17,13 @@ def test_connected_front_ignores_a_droplet_and_matches_brute_force():
     drop = np.array([[40 * l0, 3 * l0]])  # an isolated droplet far ahead
     x = np.concatenate([body, film, drop])
     frame = types.SimpleNamespace(position=x + np.asarray(sc.origin), kind=np.zeros(len(x), int))
-    assert np.isclose(dam_break_front(frame, sc), 40.5 * l0)  # METHOD.md: the droplet counts
+    off = sc.reference.front_offset  # dx/4 on the default hexagonal lattice
+    assert np.isclose(off, 0.25 * sc.reference.a / 10)
+    assert np.isclose(dam_break_front(frame, sc), 40 * l0 + off)  # METHOD.md: the droplet counts
     d = np.sqrt(((x[:, None] - x[None]) ** 2).sum(-1))
     nb = ((d < 2.1 * l0) & (d > 0)).sum(1)
     for k in (2, 4, 6):
-        want = x[nb >= k, 0].max() + 0.5 * l0
+        want = x[nb >= k, 0].max() + off
         assert np.isclose(dam_break_front(frame, sc, min_neighbours=k), want)
     # the film's tip particle has 2 neighbours, the next ones 3-4: k = 4 keeps the film but
     # not the droplet
@@ -41,3 +43,11 @@ def test_front_errors_of_frames_combine_both_measures():
     assert fe["front_deviation"] == dev["mean_relative_deviation"]
     np.testing.assert_array_equal(fe["fronts"], fronts)
     assert np.isfinite(fe["front_deviation_connected"])
+
+
+def test_front_starts_at_the_column_face():
+    """At ``t = 0`` the front is the column width ``a`` on either lattice (the offset is the
+    outermost particle's distance from the face: ``dx/4`` hexagonal, ``l0/2`` square)."""
+    for hexagonal in (True, False):
+        sc = m.scenes.dam_break(resolution=10, hexagonal=hexagonal)
+        assert np.isclose(dam_break_front(sc.state, sc), sc.reference.a, rtol=1e-12)

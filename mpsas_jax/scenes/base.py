@@ -11,7 +11,7 @@ from ..config import Config
 from ..neighbors import Domain
 from ..state import DUMMY, FLUID, WALL, Params, State
 
-__all__ = ["Scene", "make_state", "tank_walls", "strip_lattice"]
+__all__ = ["Scene", "make_state", "tank_walls", "tank_lattice", "strip_lattice"]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -127,3 +127,53 @@ def tank_walls(width: float, height: float, l0: float, wall_layers: int, dummy_l
     pts = np.stack([(ii[keep] + 0.5) * l0, (jj[keep] + 0.5) * l0], -1)
     kind = np.where(depth[keep] <= wall_layers, WALL, DUMMY).astype(np.int32)
     return pts, kind
+
+
+def tank_lattice(
+    tank: tuple[float, float],
+    fluid: tuple[float, float],
+    dx: float,
+    wall_thickness: float,
+    dummy_thickness: float,
+    hexagonal: bool = True,
+):
+    """Fluid, wall and dummy particles of an open-top 2D tank on one lattice.
+
+    The tank's inside is ``[0, tank[0]] x [0, tank[1]]``; the fluid fills the block
+    ``[0, fluid[0]] x [0, fluid[1]]`` in its bottom-left corner. The lattice is hexagonal
+    (default: rows ``dy = dx sqrt(3)/2`` apart, even rows at ``x = (i + 1/4) dx`` and odd rows at
+    ``(i + 3/4) dx``, as :func:`strip_lattice`) or square (``dy = dx``, ``x = (i + 1/2) dx``),
+    and runs on through the walls, so that the fluid next to a wall sees the lattice it would
+    see inside. A lattice point outside the tank at distance ``d`` (the largest of its
+    distances beyond the side walls and below the floor) is ``WALL`` for
+    ``d <= wall_thickness`` and ``DUMMY`` for ``d <= wall_thickness + dummy_thickness``
+    (both in units of ``l0``). All sizes are in the lattice's own rows and columns: pass
+    ``fluid`` and ``tank`` as multiples of ``dx`` across and of ``dy`` up (see
+    :func:`lattice_rows`).
+
+    Returns ``(points (M, 2), kind (M,), l0)`` with ``l0 = sqrt(dx dy)``, the square lattice of
+    the same particle area (``dx`` itself on the square lattice). On the square lattice with
+    integer thicknesses it is :func:`tank_walls` plus the fluid block.
+    """
+    dy = dx * np.sqrt(3.0) / 2.0 if hexagonal else dx
+    l0 = float(np.sqrt(dx * dy))
+    outer = (wall_thickness + dummy_thickness) * l0
+    nx, ny = int(round(tank[0] / dx)), int(round(tank[1] / dy))
+    mx, my = int(np.ceil(outer / dx)) + 1, int(np.ceil(outer / dy)) + 1
+    ii, jj = (a.ravel() for a in np.meshgrid(np.arange(-mx, nx + mx), np.arange(-my, ny)))
+    shift = 0.25 + 0.5 * (jj % 2) if hexagonal else 0.5
+    x, y = (ii + shift) * dx, (jj + 0.5) * dy
+    d = np.maximum.reduce([-x, x - nx * dx, -y])
+    is_fluid = (x > 0) & (x < fluid[0]) & (y > 0) & (y < fluid[1])
+    is_wall = (d > 0) & (d <= wall_thickness * l0 * (1 + 1e-9))
+    is_dummy = (d > 0) & ~is_wall & (d <= outer * (1 + 1e-9))
+    keep = is_fluid | is_wall | is_dummy
+    kind = np.where(is_fluid, FLUID, np.where(is_wall, WALL, DUMMY))[keep].astype(np.int32)
+    return np.stack([x, y], -1)[keep], kind, l0
+
+
+def lattice_rows(length: float, spacing: float) -> tuple[int, float]:
+    """``(count, count * spacing)``: the whole number of lattice rows (or columns) of
+    ``spacing`` nearest to ``length``, at least one, and the length they fill."""
+    count = max(int(round(length / spacing)), 1)
+    return count, float(count * spacing)

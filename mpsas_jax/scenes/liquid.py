@@ -10,23 +10,33 @@ from .. import effects as fx
 from ..config import Config
 from ..neighbors import Domain
 from ..resources import check_memory
-from ..state import FLUID, Params
-from .base import Scene, make_state, tank_walls
+from ..state import Params
+from .base import Scene, lattice_rows, make_state, tank_lattice
 
 __all__ = ["dam_break", "hydrostatic", "DamBreakReference", "HydrostaticReference"]
 
 WALL_LAYERS = 3
 DUMMY_LAYERS = 2
+#: height of the open sky above a tank, in tank heights: the impact on the far wall throws
+#: single particles up to 8.5 a (default dam break, T <= 6), and a particle leaving the box ends
+#: the run
+SKY = 4.0
 
 
 @dataclasses.dataclass(frozen=True)
 class DamBreakReference:
-    """Geometry of a dam break: column ``a x h`` against the back wall at ``x = 0``."""
+    """Geometry of a dam break: column ``a x h`` against the back wall at ``x = 0``.
+
+    ``front_offset`` is added to the largest fluid ``x`` to give the front ``Z``: the distance
+    from the outermost particle centre to the column's face at the start (``l0/2`` on the
+    square lattice, ``dx/4`` on the hexagonal one), so that ``Z = a`` at ``t = 0``.
+    """
 
     a: float
     column_height: float
     tank_width: float
     g: float
+    front_offset: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -39,8 +49,14 @@ class HydrostaticReference:
     rho: float
 
 
-def _liquid_config(l0, dt_max, viscosity_on=True):
-    effects = [fx.Liquid(), fx.Gravity(), fx.FreeSurface(), fx.Walls(), fx.Collisions()]
+def _liquid_config(l0, dt_max, viscosity_on=True, hexagonal=True):
+    effects = [
+        fx.Liquid(),
+        fx.Gravity(),
+        fx.FreeSurface(),
+        fx.Walls(neumann=True),
+        fx.Collisions(distance=0.8),
+    ]
     if viscosity_on:
         effects.insert(2, fx.Viscosity())
     return Config(
@@ -52,14 +68,20 @@ def _liquid_config(l0, dt_max, viscosity_on=True):
         cfl=0.2,
         dt_max=dt_max,
         cg_maxiter=3000,
+        hexagonal=hexagonal,
     )
 
 
+def _spacing(hexagonal):
+    """``(dy/dx, l0/dx)`` of the lattice."""
+    ratio = np.sqrt(3.0) / 2.0 if hexagonal else 1.0
+    return ratio, float(np.sqrt(ratio))
+
+
 def _tank_count(width, height, l0):
-    """Number of wall and dummy particles of a tank (for the memory check)."""
-    layers = WALL_LAYERS + DUMMY_LAYERS
-    nx, ny = int(round(width / l0)), int(round(height / l0))
-    return (nx + 2 * layers) * (ny + layers) - nx * ny
+    """Number of wall and dummy particles of a tank (an estimate for the memory check)."""
+    t = (WALL_LAYERS + DUMMY_LAYERS) * l0
+    return int(np.ceil(((width + 2 * t) * (height + t) - width * height) / l0**2))
 
 
 def _check_positive(name, v):
@@ -67,16 +89,22 @@ def _check_positive(name, v):
         raise ValueError(f"{name} must be > 0 and finite, got {v}")
 
 
-def _tank_scene(name, fluid_pts, width, height, l0, config, params, t_end, reference, options):
-    wall_pts, wall_kind = tank_walls(width, height, l0, WALL_LAYERS, DUMMY_LAYERS)
-    pos = np.concatenate([fluid_pts, wall_pts])
-    kind = np.concatenate([np.full(len(fluid_pts), FLUID, np.int32), wall_kind])
+def _check_resolution(resolution):
+    if not (isinstance(resolution, (int, np.integer)) and not isinstance(resolution, bool)):
+        raise ValueError(f"resolution must be an integer > 0, got {resolution!r}")
+    if resolution <= 0:
+        raise ValueError(f"resolution must be an integer > 0, got {resolution!r}")
+
+
+def _tank_scene(name, tank, fluid, dx, hexagonal, config, params, t_end, reference, options):
+    pos, kind, l0 = tank_lattice(tank, fluid, dx, WALL_LAYERS, DUMMY_LAYERS, hexagonal)
+    width, height = tank
     layers = WALL_LAYERS + DUMMY_LAYERS
     margin = 2.0 * l0
     origin = (layers * l0 + margin, layers * l0 + margin)
     pos = pos + np.asarray(origin)
-    # open sky above the tank (as tall again as the tank) so a splash stays inside the box
-    box = (width + 2 * (layers * l0 + margin), 2 * height + layers * l0 + 2 * margin)
+    # open sky above the tank (SKY times as tall as the tank) so a splash stays inside the box
+    box = (width + 2 * (layers * l0 + margin), (1 + SKY) * height + layers * l0 + 2 * margin)
     domain = Domain(box=box, periodic=(False, False))
     n = len(pos)
     rho0 = float(params.rest_density)
@@ -109,6 +137,7 @@ def dam_break(
     viscosity: float = 1e-6,
     g: float = 9.81,
     t_end: float | None = None,
+    hexagonal: bool = True,
 ) -> Scene:
     """Collapse of a water column (Martin & Moyce 1952; Koshizuka & Oka 1996).
 
@@ -116,11 +145,18 @@ def dam_break(
       column: ``(a, h)`` width and height of the column at the back wall (m); default
         ``(a, 2a)`` with ``a = 0.146 m``.
       tank: ``(width, height)`` of the open tank (m); default ``(4a, 3a)``.
-      resolution: particles across the column width ``a`` (``l0 = a/resolution``).
+      resolution: particles across the column width ``a`` (``dx = a/resolution``).
       viscosity: kinematic viscosity (m^2/s).
       g: gravity (m/s^2).
-      t_end: default end time: ``T = t sqrt(2g/a) = 6`` (through the impact on the far wall;
-        runs to ``T = 10`` are not yet stable, see the README's limits).
+      t_end: default end time: ``T = t sqrt(2g/a) = 6`` (through the impact on the far wall).
+      hexagonal: start on a hexagonal lattice (default; rows ``dx sqrt(3)/2`` apart, the column
+        height and the tank rounded to whole rows) or a square one. The MPS pressure force
+        with the stabilised gradient is a pairwise repulsion, under which a square lattice of
+        liquid shears away: a resting periodic layer relaxed with damping holds its square
+        lattice for about 1,500 steps and then slides into staggered rows
+        (``experiments/hydrostatic_diagnosis.py``), which inside walls becomes a circulation.
+
+    The kernel unit is ``l0 = sqrt(dx dy)`` (the square lattice of the same particle area).
     """
     a, h = (float(v) for v in column)
     width, height = (float(v) for v in tank)
@@ -132,30 +168,57 @@ def dam_break(
         ("g", g),
     ):
         _check_positive(nm, v)
-    if not (isinstance(resolution, (int, np.integer)) and resolution > 0):
-        raise ValueError(f"resolution must be an integer > 0, got {resolution!r}")
+    _check_resolution(resolution)
     if a > width or h > height:
         raise ValueError(
             f"the column {a} x {h} m does not fit in the tank {width} x {height} m; "
             "make the tank larger or the column smaller"
         )
-    l0 = a / resolution
-    nx, ny = int(round(a / l0)), int(round(h / l0))
-    u_ref = np.sqrt(2 * g * h)
-    config = _liquid_config(l0, dt_max=0.2 * l0 / u_ref, viscosity_on=viscosity > 0)
-    check_memory(
-        _tank_count(width, height, l0) + nx * ny, config, what=f"dam_break(resolution={resolution})"
+    dx = a / resolution
+    ratio, l0_dx = _spacing(hexagonal)
+    l0 = dx * l0_dx
+    _, h_fluid = lattice_rows(h, dx * ratio)
+    _, w_tank = lattice_rows(width, dx)
+    _, h_tank = lattice_rows(height, dx * ratio)
+    u_ref = np.sqrt(2 * g * h_fluid)
+    config = _liquid_config(
+        l0, dt_max=0.2 * l0 / u_ref, viscosity_on=viscosity > 0, hexagonal=hexagonal
     )
-    ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
-    fluid = np.stack([(ii.ravel() + 0.5) * l0, (jj.ravel() + 0.5) * l0], -1)
+    check_memory(
+        _tank_count(width, height, l0) + int(np.ceil(a * h / l0**2)),
+        config,
+        what=f"dam_break(resolution={resolution})",
+    )
     params = Params(gravity=(0.0, -g), viscosity=viscosity).astype(np.float64)
     t_end = 6.0 / np.sqrt(2 * g / a) if t_end is None else float(t_end)
     _check_positive("t_end", t_end)
-    ref = DamBreakReference(a=a, column_height=h, tank_width=width, g=g)
-    opts = dict(
-        column=[a, h], tank=[width, height], resolution=int(resolution), viscosity=viscosity, g=g
+    ref = DamBreakReference(
+        a=a,
+        column_height=h_fluid,
+        tank_width=w_tank,
+        g=g,
+        front_offset=0.25 * dx if hexagonal else 0.5 * dx,
     )
-    return _tank_scene("dam_break", fluid, width, height, l0, config, params, t_end, ref, opts)
+    opts = dict(
+        column=[a, h],
+        tank=[width, height],
+        resolution=int(resolution),
+        viscosity=viscosity,
+        g=g,
+        hexagonal=bool(hexagonal),
+    )
+    return _tank_scene(
+        "dam_break",
+        (w_tank, h_tank),
+        (a, h_fluid),
+        dx,
+        hexagonal,
+        config,
+        params,
+        t_end,
+        ref,
+        opts,
+    )
 
 
 def hydrostatic(
@@ -165,31 +228,53 @@ def hydrostatic(
     viscosity: float = 1e-6,
     g: float = 9.81,
     t_end: float = 1.0,
+    hexagonal: bool = True,
 ) -> Scene:
     """Water at rest in a tank: the bottom pressure must settle at ``rho g H``.
 
     Args:
       width, depth: tank width and water depth ``H`` (m); the tank is ``1.5 H`` high.
-      resolution: particles across the depth (``l0 = depth/resolution``).
+      resolution: particle rows over the depth (``dy = depth/resolution``; the width is rounded
+        to whole columns of ``dx``).
+      hexagonal: hexagonal lattice (default) or square (see :func:`dam_break`).
     """
     for nm, v in (("width", width), ("depth", depth), ("g", g), ("t_end", t_end)):
         _check_positive(nm, v)
-    if not (isinstance(resolution, (int, np.integer)) and resolution > 0):
-        raise ValueError(f"resolution must be an integer > 0, got {resolution!r}")
-    l0 = depth / resolution
-    nx, ny = int(round(width / l0)), int(round(depth / l0))
+    _check_resolution(resolution)
+    ratio, l0_dx = _spacing(hexagonal)
+    dy = depth / resolution
+    dx = dy / ratio
+    l0 = dx * l0_dx
+    _, w_tank = lattice_rows(width, dx)
+    _, h_tank = lattice_rows(1.5 * depth, dy)
     u_ref = np.sqrt(g * depth)
-    config = _liquid_config(l0, dt_max=0.2 * l0 / u_ref, viscosity_on=viscosity > 0)
+    config = _liquid_config(
+        l0, dt_max=0.2 * l0 / u_ref, viscosity_on=viscosity > 0, hexagonal=hexagonal
+    )
     check_memory(
-        _tank_count(width, 1.5 * depth, l0) + nx * ny,
+        _tank_count(width, 1.5 * depth, l0) + int(np.ceil(width * depth / l0**2)),
         config,
         what=f"hydrostatic(resolution={resolution})",
     )
-    ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
-    fluid = np.stack([(ii.ravel() + 0.5) * l0, (jj.ravel() + 0.5) * l0], -1)
     params = Params(gravity=(0.0, -g), viscosity=viscosity).astype(np.float64)
-    ref = HydrostaticReference(width=width, depth=depth, g=g, rho=float(params.rest_density))
-    opts = dict(width=width, depth=depth, resolution=int(resolution), viscosity=viscosity, g=g)
+    ref = HydrostaticReference(width=w_tank, depth=depth, g=g, rho=float(params.rest_density))
+    opts = dict(
+        width=width,
+        depth=depth,
+        resolution=int(resolution),
+        viscosity=viscosity,
+        g=g,
+        hexagonal=bool(hexagonal),
+    )
     return _tank_scene(
-        "hydrostatic", fluid, width, 1.5 * depth, l0, config, params, t_end, ref, opts
+        "hydrostatic",
+        (w_tank, h_tank),
+        (w_tank, depth),
+        dx,
+        hexagonal,
+        config,
+        params,
+        t_end,
+        ref,
+        opts,
     )

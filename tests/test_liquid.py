@@ -1,0 +1,91 @@
+"""The liquid limit of MPS-AS against experiment and hydrostatics (issue 4's acceptance tests).
+
+* hydrostatic tank, the default scene (hexagonal lattice, 340 fluid particles, 20 rows over
+  0.2 m) for 1 s: bottom pressure within 5% of ``rho g H``, its standard deviation over the last
+  half within 5% of ``rho g H``, fluid speeds below ``0.05 sqrt(g H)``, no interior particle on
+  the free surface, every CG solve converged;
+* dam break, the default scene (920 fluid particles) against Martin & Moyce (1952): the front
+  (METHOD.md's largest-x measure) within 12% on average over the points before the far wall;
+* the impact on the far wall (``slow``): through ``T = 6`` nothing is NaN, no particle gets
+  through a wall or out over one.
+"""
+
+import numpy as np
+import pytest
+
+import mpsas_jax as m
+from mpsas_jax.validation import bottom_pressure, dam_break_front_errors, surface_flags
+
+
+@pytest.fixture(scope="module")
+def tank_run():
+    scene = m.scenes.hydrostatic()
+    return scene, m.simulate(scene, 1.0, save_every=0.05)
+
+
+def test_hydrostatic_tank_stays_at_rest(tank_run):
+    scene, r = tank_run
+    ref = scene.reference
+    rgh = ref.rho * ref.g * ref.depth
+    fluid = np.asarray(r.state.kind) == m.FLUID
+    times = np.array([f.time for f in r.frames])
+    pb = np.array([bottom_pressure(f, scene) for f in r.frames])
+    speed = max(np.sqrt(np.sum(np.asarray(f.velocity)[fluid] ** 2, -1)).max() for f in r.frames)
+    print(
+        f"\nhydrostatic: P_bottom(1 s) = {pb[-1] / rgh:.4f} rho g H, std over the last half "
+        f"{pb[times >= 0.5].std() / rgh:.4f}, max|u|/sqrt(gH) = {speed / np.sqrt(ref.g * ref.depth):.4f}"
+    )
+    assert abs(pb[-1] / rgh - 1) <= 0.05
+    assert pb[times >= 0.5].std() <= 0.05 * rgh
+    assert speed < 0.05 * np.sqrt(ref.g * ref.depth)
+    assert r.stats["cg_residual_max"] <= scene.config.cg_check * scene.config.tolerance(np.float64)
+
+
+def test_hydrostatic_tank_has_no_interior_surface_particles(tank_run):
+    scene, r = tank_run
+    flags = surface_flags(r.state, scene)
+    fluid = np.asarray(r.state.kind) == m.FLUID
+    y = scene.physical_position(r.state.position)[:, 1]
+    surface_y = y[fluid].max()
+    interior = fluid & (y < surface_y - 3 * scene.config.l0)
+    assert interior.sum() > 0.6 * fluid.sum()
+    assert not flags[interior].any(), np.flatnonzero(flags & interior)
+    # and the test can fail: the top row is flagged
+    assert flags[fluid & (y > surface_y - 0.5 * scene.config.l0)].all()
+
+
+def test_dam_break_front_follows_martin_moyce():
+    scene = m.scenes.dam_break()
+    a = scene.reference.a
+    t_end = 3.2 / np.sqrt(2 * scene.reference.g / a)  # past the last point before the far wall
+    r = m.simulate(scene, t_end, save_every=t_end / 32)
+    fe = dam_break_front_errors(r.frames, scene)
+    print(
+        f"\ndam break: front deviation {fe['front_deviation']:.4f} (connected "
+        f"{fe['front_deviation_connected']:.4f}) over {len(fe['points'])} points"
+    )
+    assert len(fe["points"]) >= 8
+    assert fe["front_deviation"] <= 0.12
+    assert r.stats["cg_residual_max"] <= scene.config.cg_check * scene.config.tolerance(np.float64)
+
+
+@pytest.mark.slow
+def test_dam_break_impact_keeps_the_water_in_the_tank():
+    scene = m.scenes.dam_break()
+    a, width = scene.reference.a, scene.reference.tank_width
+    dx = a / scene.options["resolution"]
+    t_end = 6.0 / np.sqrt(2 * scene.reference.g / a)
+    r = m.simulate(scene, t_end, save_every=t_end / 60)
+    for f in r.frames:
+        fluid = np.asarray(f.kind) == m.FLUID
+        x = scene.physical_position(f.position)[fluid]
+        assert np.all(np.isfinite(x)) and np.all(np.isfinite(np.asarray(f.pressure)))
+        # no particle through a wall: none reaches the second wall layer (one dx beyond the
+        # wall line), on the floor or either side, at any height
+        assert x[:, 0].min() > -dx and x[:, 0].max() < width + dx, f.time
+        assert x[:, 1].min() > -dx, f.time
+    # the water ran up the far wall
+    x = [scene.physical_position(f.position)[np.asarray(f.kind) == m.FLUID] for f in r.frames]
+    run_up = max(np.max(xx[xx[:, 0] > width - 0.25 * a, 1], initial=0.0) for xx in x)
+    print(f"\nimpact: water ran up the far wall to {run_up / a:.2f} a")
+    assert run_up > a
