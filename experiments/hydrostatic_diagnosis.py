@@ -11,13 +11,13 @@ fails), recording the largest fluid speed over ``sqrt(g H)`` and the bottom pres
 * ``periodic_hex_noise``: ``periodic_hex`` started with random velocities of 1% of
   ``sqrt(g H)`` (what the hexagonal lattice does with particle-scale noise).
 
-And the test that identified the cause: the periodic square layer relaxed with damping
-(velocities scaled by 0.9 after every step, 3 x 1500 steps at the scene's ``dt``), recording the
-largest speed and the mean horizontal offset between neighbouring rows (0 on the square
-lattice, ``l0/2`` for staggered rows). A resting square lattice under the stabilised-gradient
-pressure force (a pairwise repulsion) is not in a stable equilibrium: even damped, it slides
-into staggered rows; inside side walls that cannot happen uniformly, and it became the
-circulation that ended the tank at 0.3-0.4 s.
+And a test of the cause: the periodic square layer relaxed with damping (velocities scaled
+by 0.9 after every step, 3 x 1500 steps at the scene's ``dt``), recording the largest speed and
+the mean horizontal offset between neighbouring rows (0 on the square lattice, ``l0/2`` for
+staggered rows). A resting square lattice under the stabilised-gradient pressure force (a
+pairwise repulsion) is not in a stable equilibrium: even damped it does not settle, and its rows
+begin to slide against each other; inside side walls that cannot happen uniformly, and it
+became the circulation that ended the square tank at 0.3-0.4 s.
 
 Writes ``experiments/hydrostatic_diagnosis.json`` and ``hydrostatic_diagnosis.png``::
 

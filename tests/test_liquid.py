@@ -89,3 +89,88 @@ def test_dam_break_impact_keeps_the_water_in_the_tank():
     run_up = max(np.max(xx[xx[:, 0] > width - 0.25 * a, 1], initial=0.0) for xx in x)
     print(f"\nimpact: water ran up the far wall to {run_up / a:.2f} a")
     assert run_up > a
+
+
+def test_hexagonal_lattice_constants_match_the_tank_lattice():
+    """``lattice_constants(..., hexagonal=True)`` is the number density (and neighbour count)
+    an interior particle of the hexagonal tank actually has."""
+    import jax.numpy as jnp
+
+    from mpsas_jax import operators as ops
+    from mpsas_jax.kernel import lattice_constants
+    from mpsas_jax.neighbors import build_pairs
+    from mpsas_jax.rollout import neighbor_search
+
+    scene = m.scenes.hydrostatic()
+    c = scene.config
+    pos = jnp.asarray(scene.state.position)
+    pairs = build_pairs(pos, neighbor_search(c, scene.domain).allocate(pos).idx, scene.domain)
+    x = scene.physical_position(pos)
+    mid = np.argmin(np.sum((x - [scene.reference.width / 2, scene.reference.depth / 2]) ** 2, -1))
+    for re in (c.re_density, c.re_laplacian):
+        w = np.asarray(ops.pair_weights(pairs, re * c.l0))[mid]
+        n0, _, count = lattice_constants(2, re, hexagonal=True)
+        assert np.isclose(w.sum(), n0, rtol=1e-12) and (w > 0).sum() == count
+        assert not np.isclose(n0, lattice_constants(2, re)[0], rtol=1e-3)
+    assert np.isclose(c.n0, lattice_constants(2, c.re_density, True)[0])
+
+
+def test_wall_normals_point_into_the_tank():
+    scene = m.scenes.hydrostatic()
+    import jax.numpy as jnp
+
+    from mpsas_jax import operators as ops
+    from mpsas_jax.neighbors import build_pairs
+    from mpsas_jax.rollout import neighbor_search
+    from mpsas_jax.step import Context
+
+    c = scene.config
+    pos = jnp.asarray(scene.state.position)
+    pairs = build_pairs(pos, neighbor_search(c, scene.domain).allocate(pos).idx, scene.domain)
+    kind = np.asarray(scene.state.kind)
+    fixed = jnp.asarray(kind != m.FLUID)
+    ctx = Context(
+        config=c, params=scene.params, state=scene.state, pairs=pairs, dt=1e-3,
+        w_n=ops.pair_weights(pairs, c.re_density * c.l0), w_g=None, w_l=None, n=None,
+        fixed=fixed, moving=~fixed, solid=None,
+    )  # fmt: skip
+    nrm = np.asarray(c.get(m.effects.Walls).normals(ctx))
+    x = scene.physical_position(pos)
+    width, l0 = scene.reference.width, c.l0
+    wall = kind == m.WALL
+    floor = wall & (x[:, 1] > -l0) & (x[:, 0] > 4 * l0) & (x[:, 0] < width - 4 * l0)
+    side = (x[:, 1] > 4 * l0) & (x[:, 1] < scene.reference.depth)  # away from floor and rim
+    left = wall & (x[:, 0] > -l0) & (x[:, 0] < 0) & side
+    right = wall & (x[:, 0] < width + l0) & (x[:, 0] > width) & side
+    assert floor.sum() >= 8 and left.sum() >= 8 and right.sum() >= 8
+    np.testing.assert_allclose(nrm[floor], np.tile([0.0, 1.0], (floor.sum(), 1)), atol=1e-12)
+    assert np.all(nrm[left, 0] > 0.99) and np.all(nrm[right, 0] < -0.99)
+
+
+@pytest.mark.parametrize("neumann", [True, False])
+def test_floor_wall_pressure_follows_the_hydrostatic_head(neumann):
+    """One step from rest: under the middle of the tank the wall layers' pressure keeps growing
+    downwards by ``rho g`` per unit depth, as the water's does (``Walls(neumann=True)``). The
+    fluid's own equation in the wall rows (``neumann=False``) gives the deeper layers too low a
+    pressure, which is how the walls used to pull the resting water into the corners."""
+    import dataclasses
+
+    scene = m.scenes.hydrostatic()
+    effects = tuple(
+        m.effects.Walls(neumann=neumann) if isinstance(e, m.effects.Walls) else e
+        for e in scene.config.effects
+    )
+    scene = dataclasses.replace(scene, config=dataclasses.replace(scene.config, effects=effects))
+    dt = scene.config.dt_max
+    st = m.simulate(scene, dt).state
+    x = scene.physical_position(st.position)
+    kind, p = np.asarray(st.kind), np.asarray(st.pressure)
+    mid = np.abs(x[:, 0] - scene.reference.width / 2) < 2 * scene.config.l0
+    rho, g = scene.reference.rho, scene.reference.g
+    ys = np.unique(np.round(x[mid & (kind == m.WALL), 1], 9))[::-1]  # wall rows, top down
+    layer_p = [p[mid & (kind == m.WALL) & np.isclose(x[:, 1], y)].mean() for y in ys]
+    slope = np.diff(layer_p) / np.diff(-ys) / (rho * g)
+    if neumann:
+        np.testing.assert_allclose(slope, 1.0, atol=0.1)
+    else:
+        assert slope.min() < 0.5

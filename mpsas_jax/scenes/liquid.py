@@ -151,10 +151,10 @@ def dam_break(
       t_end: default end time: ``T = t sqrt(2g/a) = 6`` (through the impact on the far wall).
       hexagonal: start on a hexagonal lattice (default; rows ``dx sqrt(3)/2`` apart, the column
         height and the tank rounded to whole rows) or a square one. The MPS pressure force
-        with the stabilised gradient is a pairwise repulsion, under which a square lattice of
-        liquid shears away: a resting periodic layer relaxed with damping holds its square
-        lattice for about 1,500 steps and then slides into staggered rows
-        (``experiments/hydrostatic_diagnosis.py``), which inside walls becomes a circulation.
+        with the stabilised gradient is a pairwise repulsion, under which a resting square
+        lattice of liquid is not in a stable equilibrium: the periodic resting layer (no side
+        walls) on the square lattice goes unstable by 0.6 s and the square tank by 0.3 s, the
+        hexagonal ones hold (``experiments/hydrostatic_diagnosis.py``).
 
     The kernel unit is ``l0 = sqrt(dx dy)`` (the square lattice of the same particle area).
     """
