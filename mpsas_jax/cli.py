@@ -32,7 +32,8 @@ def _parse_sets(items, scene):
         try:
             val = json.loads(value)
         except json.JSONDecodeError:
-            val = value
+            # Python spellings of the booleans too (JSON has only true/false)
+            val = {"true": True, "false": False}.get(value.strip().lower(), value)
         if name in Params.names():
             params[name] = val
         elif name in opts:

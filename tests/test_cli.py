@@ -34,6 +34,20 @@ def test_bad_value_exits_2(capsys):
     assert "resolution must be" in capsys.readouterr().err
 
 
+def test_boolean_options(capsys):
+    """``--set hexagonal=False`` (Python spelling) reaches the scene as ``False``; a value that
+    is not a boolean exits 2 naming the field (it used to run as a truthy string)."""
+    from mpsas_jax import cli
+
+    scene = m.scenes.hydrostatic(resolution=6)
+    for text, want in (("False", False), ("false", False), ("True", True), ("true", True)):
+        builder, _ = cli._parse_sets([f"hexagonal={text}"], scene)
+        assert builder["hexagonal"] is want
+        assert m.scenes.hydrostatic(resolution=6, **builder).config.hexagonal is want
+    assert main(["run", "hydrostatic", "--set", "hexagonal=maybe"]) == 2
+    assert "hexagonal must be True or False, got 'maybe'" in capsys.readouterr().err
+
+
 def test_run_writes_outputs(tmp_path):
     out = tmp_path / "st"
     rc = main(

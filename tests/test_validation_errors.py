@@ -49,6 +49,7 @@ def test_a_run_too_large_for_memory_is_refused_up_front(builder, kwargs):
         (dict(resolution=0), "resolution must be an integer > 0"),
         (dict(resolution=-5), "resolution must be an integer > 0"),
         (dict(t_end=0.0), "t_end must be > 0"),
+        (dict(hexagonal="False"), "hexagonal must be True or False, got 'False'"),
     ],
 )
 def test_shock_tube_inputs(kwargs, match):
@@ -63,6 +64,7 @@ def test_shock_tube_inputs(kwargs, match):
         (dict(resolution=0), "resolution must be an integer > 0"),
         (dict(column=(-0.1, 0.2)), "column width must be > 0"),
         (dict(t_end=-1.0), "t_end must be > 0"),
+        (dict(hexagonal="maybe"), "hexagonal must be True or False, got 'maybe'"),
     ],
 )
 def test_dam_break_inputs(kwargs, match):
@@ -82,3 +84,8 @@ def test_simulate_inputs():
         sc.params.replace(alpha=1.0)
     with pytest.raises(ValueError, match="on_cg_failure"):
         m.simulate(sc, 0.01, on_cg_failure="ignore")
+
+
+def test_hydrostatic_lattice_flag_is_checked():
+    with pytest.raises(ValueError, match="hexagonal must be True or False, got 1"):
+        m.scenes.hydrostatic(hexagonal=1)

@@ -11,7 +11,7 @@ from ..config import Config
 from ..neighbors import Domain
 from ..state import DUMMY, FLUID, WALL, Params, State
 
-__all__ = ["Scene", "make_state", "tank_walls", "tank_lattice", "strip_lattice"]
+__all__ = ["Scene", "make_state", "tank_walls", "tank_lattice", "strip_lattice", "check_flag"]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -177,3 +177,12 @@ def lattice_rows(length: float, spacing: float) -> tuple[int, float]:
     ``spacing`` nearest to ``length``, at least one, and the length they fill."""
     count = max(int(round(length / spacing)), 1)
     return count, float(count * spacing)
+
+
+def check_flag(name: str, value) -> bool:
+    """``value`` if it is a bool (``numpy.bool_`` too), else ``ValueError`` naming the field."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise ValueError(
+        f"{name} must be True or False, got {value!r} (on the command line: --set {name}=false)"
+    )

@@ -10,7 +10,7 @@ from ..neighbors import Domain
 from ..resources import check_memory
 from ..riemann import RiemannProblem
 from ..state import FLUID, WALL, Params
-from .base import Scene, make_state, strip_lattice
+from .base import Scene, check_flag, make_state, strip_lattice
 
 __all__ = ["shock_tube", "shock_tube_for"]
 
@@ -72,6 +72,7 @@ def shock_tube(
         raise ValueError(f"rows must be an integer >= 1, got {rows!r}")
     if prob.t_end <= 0:
         raise ValueError(f"t_end must be > 0, got {prob.t_end}")
+    hexagonal = check_flag("hexagonal", hexagonal)
     if hexagonal and rows % 2:
         raise ValueError(
             f"rows must be even for a hexagonal lattice (periodic across), got {rows}; "

@@ -11,7 +11,7 @@ from ..config import Config
 from ..neighbors import Domain
 from ..resources import check_memory
 from ..state import Params
-from .base import Scene, lattice_rows, make_state, tank_lattice
+from .base import Scene, check_flag, lattice_rows, make_state, tank_lattice
 
 __all__ = ["dam_break", "hydrostatic", "DamBreakReference", "HydrostaticReference"]
 
@@ -169,6 +169,7 @@ def dam_break(
     ):
         _check_positive(nm, v)
     _check_resolution(resolution)
+    hexagonal = check_flag("hexagonal", hexagonal)
     if a > width or h > height:
         raise ValueError(
             f"the column {a} x {h} m does not fit in the tank {width} x {height} m; "
@@ -241,6 +242,7 @@ def hydrostatic(
     for nm, v in (("width", width), ("depth", depth), ("g", g), ("t_end", t_end)):
         _check_positive(nm, v)
     _check_resolution(resolution)
+    hexagonal = check_flag("hexagonal", hexagonal)
     ratio, l0_dx = _spacing(hexagonal)
     dy = depth / resolution
     dx = dy / ratio
