@@ -499,13 +499,15 @@ class FreeSurface(Effect):
     beta: float = 0.97
     count_ratio: float = 0.85
 
+    def flags(self, config, w_n, kind):
+        """``(N,)`` bool surface mask from the density-radius weights ``w_n`` ``(N, K)``."""
+        n_count0 = lattice_constants(config.dim, config.re_density, config.hexagonal)[2]
+        low_n = jnp.sum(w_n, axis=-1) < self.beta * config.n0
+        low_count = jnp.sum(w_n > 0, axis=-1) < self.count_ratio * n_count0
+        return (low_n | low_count) & (kind != DUMMY)
+
     def dirichlet(self, ctx):
-        c = ctx.config
-        n_count0 = lattice_constants(c.dim, c.re_density, c.hexagonal)[2]
-        count = jnp.sum(ctx.w_n > 0, axis=-1)
-        low_n = ctx.n < self.beta * c.n0
-        low_count = count < self.count_ratio * n_count0
-        return (low_n | low_count) & (ctx.state.kind != DUMMY)
+        return self.flags(ctx.config, ctx.w_n, ctx.state.kind)
 
 
 def _gravity(ctx, dtype):

@@ -133,8 +133,7 @@ def dam_break_front(state_or_frame, scene, min_neighbours: int = 0) -> float:
         x = x[count >= min_neighbours]
         if x.size == 0:
             return float("nan")
-    offset = getattr(scene.reference, "front_offset", 0.0) or 0.5 * l0
-    return float(x[:, 0].max() + offset)
+    return float(x[:, 0].max() + scene.reference.front_offset)
 
 
 def dam_break_front_errors(frames, scene) -> dict:
@@ -195,17 +194,14 @@ def bottom_pressure(state_or_frame, scene, layer: float = 1.0) -> float:
 
 def surface_flags(state_or_frame, scene) -> np.ndarray:
     """``(N,)`` bool: the particles :class:`~mpsas_jax.effects.FreeSurface` would hold at
-    ``p = 0`` in this state (number density below ``beta n0`` or fewer than
-    ``count_ratio N0`` neighbours within ``re``, METHOD.md section 5); dummies are never
-    flagged. Uses the scene's ``FreeSurface`` thresholds (defaults if it has none)."""
+    ``p = 0`` in this state (its own test, :meth:`~mpsas_jax.effects.FreeSurface.flags`, with
+    the scene's thresholds, or the defaults if the scene has none)."""
     import jax.numpy as jnp
 
     from . import operators as ops
     from .effects import FreeSurface
-    from .kernel import lattice_constants
     from .neighbors import build_pairs
     from .rollout import neighbor_search
-    from .state import DUMMY
 
     config = scene.config
     fs = config.get(FreeSurface) or FreeSurface()
@@ -213,8 +209,4 @@ def surface_flags(state_or_frame, scene) -> np.ndarray:
     nbrs = neighbor_search(config, scene.domain).allocate(pos)
     pairs = build_pairs(pos, nbrs.idx, scene.domain)
     w = ops.pair_weights(pairs, config.re_density * config.l0)
-    n = np.asarray(ops.number_density(w))
-    count = np.asarray(jnp.sum(w > 0, axis=-1))
-    n_count0 = lattice_constants(config.dim, config.re_density, config.hexagonal)[2]
-    low = (n < fs.beta * config.n0) | (count < fs.count_ratio * n_count0)
-    return low & (np.asarray(state_or_frame.kind) != DUMMY)
+    return np.asarray(fs.flags(config, w, jnp.asarray(state_or_frame.kind)))

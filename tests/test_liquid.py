@@ -110,7 +110,10 @@ def test_hexagonal_lattice_constants_match_the_tank_lattice():
     for re in (c.re_density, c.re_laplacian):
         w = np.asarray(ops.pair_weights(pairs, re * c.l0))[mid]
         n0, _, count = lattice_constants(2, re, hexagonal=True)
+        # the same lattice summed two ways: equal to round-off
         assert np.isclose(w.sum(), n0, rtol=1e-12) and (w > 0).sum() == count
+        # and distinguishable from the square lattice's constant (0.68% apart at 2.1 l0,
+        # 0.35% at 3.1 l0), so the test fails if the square constants were used
         assert not np.isclose(n0, lattice_constants(2, re)[0], rtol=1e-3)
     assert np.isclose(c.n0, lattice_constants(2, c.re_density, True)[0])
 
@@ -143,6 +146,7 @@ def test_wall_normals_point_into_the_tank():
     left = wall & (x[:, 0] > -l0) & (x[:, 0] < 0) & side
     right = wall & (x[:, 0] < width + l0) & (x[:, 0] > width) & side
     assert floor.sum() >= 8 and left.sum() >= 8 and right.sum() >= 8
+    # the floor's fixed neighbours are mirror-symmetric about the vertical: exact to round-off
     np.testing.assert_allclose(nrm[floor], np.tile([0.0, 1.0], (floor.sum(), 1)), atol=1e-12)
     assert np.all(nrm[left, 0] > 0.99) and np.all(nrm[right, 0] < -0.99)
 
@@ -171,6 +175,10 @@ def test_floor_wall_pressure_follows_the_hydrostatic_head(neumann):
     layer_p = [p[mid & (kind == m.WALL) & np.isclose(x[:, 1], y)].mean() for y in ys]
     slope = np.diff(layer_p) / np.diff(-ys) / (rho * g)
     if neumann:
+        # the wall rows carry the water's pressure along g exactly; what is left is how far
+        # the water's own gradient near the floor is from rho g after one step (measured
+        # 1.03-1.04 in its bottom rows, 0.974-1.005 in the walls), well inside 0.1; the
+        # fluid's-equation wall rows give -0.59
         np.testing.assert_allclose(slope, 1.0, atol=0.1)
     else:
         assert slope.min() < 0.5

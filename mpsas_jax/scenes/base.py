@@ -11,7 +11,7 @@ from ..config import Config
 from ..neighbors import Domain
 from ..state import DUMMY, FLUID, WALL, Params, State
 
-__all__ = ["Scene", "make_state", "tank_walls", "tank_lattice", "strip_lattice", "check_flag"]
+__all__ = ["Scene", "make_state", "tank_lattice", "strip_lattice", "check_flag"]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -106,29 +106,6 @@ def strip_lattice(columns, rows: int, dx: float, hexagonal: bool = True):
     return np.stack([(ii + shift) * dx, (jj + 0.5) * dy], -1), ii, dy
 
 
-def tank_walls(width: float, height: float, l0: float, wall_layers: int, dummy_layers: int):
-    """Lattice points of an open-top 2D tank ``[0, width] x [0, height]`` with its walls.
-
-    Returns ``(points (M, 2), kind (M,))``: ``wall_layers`` layers of ``WALL`` particles next to
-    the fluid, then ``dummy_layers`` of ``DUMMY`` outside them, on the left, right and bottom.
-    The first wall layer sits ``l0/2`` outside the wall line, continuing the fluid lattice.
-    """
-    layers = wall_layers + dummy_layers
-    nx = int(round(width / l0))
-    ny = int(round(height / l0))
-    i = np.arange(-layers, nx + layers)
-    j = np.arange(-layers, ny)
-    ii, jj = np.meshgrid(i, j, indexing="ij")
-    ii, jj = ii.ravel(), jj.ravel()
-    depth_x = np.maximum(-ii, ii - (nx - 1))  # layers outside the side walls (<= 0 inside)
-    depth_y = -jj  # layers below the bottom (<= 0 inside)
-    depth = np.maximum(depth_x, depth_y)
-    keep = depth > 0
-    pts = np.stack([(ii[keep] + 0.5) * l0, (jj[keep] + 0.5) * l0], -1)
-    kind = np.where(depth[keep] <= wall_layers, WALL, DUMMY).astype(np.int32)
-    return pts, kind
-
-
 def tank_lattice(
     tank: tuple[float, float],
     fluid: tuple[float, float],
@@ -153,7 +130,8 @@ def tank_lattice(
 
     Returns ``(points (M, 2), kind (M,), l0)`` with ``l0 = sqrt(dx dy)``, the square lattice of
     the same particle area (``dx`` itself on the square lattice). On the square lattice with
-    integer thicknesses it is :func:`tank_walls` plus the fluid block.
+    integer thicknesses the walls are whole layers: the first sits ``l0/2`` outside the wall
+    line, continuing the fluid lattice.
     """
     dy = dx * np.sqrt(3.0) / 2.0 if hexagonal else dx
     l0 = float(np.sqrt(dx * dy))

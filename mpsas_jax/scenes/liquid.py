@@ -36,7 +36,7 @@ class DamBreakReference:
     column_height: float
     tank_width: float
     g: float
-    front_offset: float = 0.0
+    front_offset: float
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,7 +96,7 @@ def _check_resolution(resolution):
         raise ValueError(f"resolution must be an integer > 0, got {resolution!r}")
 
 
-def _tank_scene(name, tank, fluid, dx, hexagonal, config, params, t_end, reference, options):
+def _tank_scene(name, *, tank, fluid, dx, hexagonal, config, params, t_end, reference, options):
     pos, kind, l0 = tank_lattice(tank, fluid, dx, WALL_LAYERS, DUMMY_LAYERS, hexagonal)
     width, height = tank
     layers = WALL_LAYERS + DUMMY_LAYERS
@@ -209,17 +209,9 @@ def dam_break(
         hexagonal=bool(hexagonal),
     )
     return _tank_scene(
-        "dam_break",
-        (w_tank, h_tank),
-        (a, h_fluid),
-        dx,
-        hexagonal,
-        config,
-        params,
-        t_end,
-        ref,
-        opts,
-    )
+        "dam_break", tank=(w_tank, h_tank), fluid=(a, h_fluid), dx=dx, hexagonal=hexagonal,
+        config=config, params=params, t_end=t_end, reference=ref, options=opts,
+    )  # fmt: skip
 
 
 def hydrostatic(
@@ -269,14 +261,6 @@ def hydrostatic(
         hexagonal=bool(hexagonal),
     )
     return _tank_scene(
-        "hydrostatic",
-        (w_tank, h_tank),
-        (w_tank, depth),
-        dx,
-        hexagonal,
-        config,
-        params,
-        t_end,
-        ref,
-        opts,
-    )
+        "hydrostatic", tank=(w_tank, h_tank), fluid=(w_tank, depth), dx=dx, hexagonal=hexagonal,
+        config=config, params=params, t_end=t_end, reference=ref, options=opts,
+    )  # fmt: skip
