@@ -3,8 +3,8 @@
 * dam break (Martin & Moyce 1952): the front ``Z/a`` against ``T = t sqrt(2g/a)`` to ``T = 6``
   (through the impact on the far wall) at 15, 20 (default) and 30 particles across the column;
   the mean relative deviation over the points before the far wall (METHOD.md's largest-x
-  front and the connected front), particle counts, steps, wall time, and how high and how far
-  into the walls the water got;
+  front and the connected front), particle counts, steps, wall time, how high the water ran up
+  the far wall, how high any particle got and how far into the walls the water got;
 * hydrostatic tank at 10, 20 (default) and 30 rows over the depth, run to 2 s: bottom pressure
   over ``rho g H`` and the largest fluid speed over ``sqrt(g H)`` every 0.05 s, and the first
   time that speed passes 0.05 (the issue's bound; the acceptance test runs to 1 s).
@@ -65,6 +65,11 @@ def dam_break(resolution):
         "T": (fe["times"] * np.sqrt(2 * g / a)).tolist(),
         "Z_over_a": (fe["fronts"] / a).tolist(),
         "highest_over_a": max(float(x[:, 1].max()) for x in xs) / a,
+        # how high the water ran up the far wall (particles within a/4 of it)
+        "run_up_over_a": max(
+            float(np.max(x[x[:, 0] > width - 0.25 * a, 1], initial=0.0)) for x in xs
+        )
+        / a,
         "deepest_into_side_walls_over_dx": max(
             max(float(-x[:, 0].min()), float(x[:, 0].max() - width)) for x in xs
         )
