@@ -44,6 +44,9 @@ from mpsas_jax.validation import shock_tube_errors  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 TUNED = ("av_alpha", "av_beta", "av_alpha_min", "av_decay")
+# The starting point: Monaghan's (1992) alpha = 1, beta = 2 and Morris & Monaghan's (1997) switch
+# constants, the package defaults until this experiment's result (run from here) replaced them.
+START = {"av_alpha": 1.0, "av_beta": 2.0, "av_alpha_min": 0.1, "av_decay": 0.2}
 
 
 def scene_for(name, resolution):
@@ -98,7 +101,7 @@ def main():
         # run takes), then check with the default adaptive runs.
         dt = sc.t_end / adaptive_steps
         sc = sc.replace(config=sc.config.replace(fixed_dt=True, dt_max=dt, force_cfl=0.0))
-    p0 = sc.params.astype(np.float64)
+    p0 = sc.params.replace(**START).astype(np.float64)
     loss = l1_loss(sc)
     value_and_grad = jax.value_and_grad(lambda th: loss(with_theta(p0, th)))
     theta = {k: jnp.log(jnp.asarray(getattr(p0, k))) for k in TUNED}

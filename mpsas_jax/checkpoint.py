@@ -37,6 +37,7 @@ _COUNTERS = (
     "cg_iterations",
     "cg_iterations_max",
     "neighbor_rebuilds",
+    "neighbor_occupancy",
     "dt_min",
     "dt_max",
 )

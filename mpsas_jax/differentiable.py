@@ -51,6 +51,9 @@ def is_traced(tree) -> bool:
 def plan(scene, t_end: float, dtype, step_margin: float = 1.25, capacity_margin: float = 1.25):
     """Steps and capacity for :func:`rollout`, from one host run at ``scene.params``.
 
+    The capacity is the most neighbours any particle had in that run (``neighbor_occupancy``)
+    times ``capacity_margin``.
+
     The planned run is cached per (scene object, ``t_end``, dtype). The margins cover parameter
     values other than the scene's own (a larger sound speed takes more steps); a run that still
     does not fit returns NaN (see :func:`rollout`), never a wrong state.
@@ -64,7 +67,9 @@ def plan(scene, t_end: float, dtype, step_margin: float = 1.25, capacity_margin:
     else:
         with jax.ensure_compile_time_eval():  # a host run, even inside a jit trace
             res = simulate(scene, t_end, dtype=dtype, progress=False)
-        base = Plan(steps=int(res.stats["steps"]), capacity=int(res.stats["neighbor_capacity"]))
+        # the capacity the run needed (its fullest row), not the host's buffer, which grows
+        # by doubling steps on overflow and can be twice that
+        base = Plan(steps=int(res.stats["steps"]), capacity=int(res.stats["neighbor_occupancy"]))
         _PLANS[key] = (scene, base)
     return Plan(
         steps=int(math.ceil(step_margin * base.steps)) + 4,

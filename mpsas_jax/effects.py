@@ -196,16 +196,25 @@ class IdealGas(Material):
     def specific_pressure(self, ctx):
         return (ctx.params.gamma - 1.0) * ctx.state.energy
 
+    @staticmethod
+    def _geometry(ctx):
+        """The gas's gradient geometry (volume-weighted weights, central scales), once a step."""
+        return ctx.cached(
+            "gas_geometry",
+            lambda: ops.gradient_geometry(ctx.pairs, ctx.w_v, ctx.n0_w, scale=ctx.scale),
+        )
+
     def _force(self, ctx, big_p):
         """``F(Pi)_i = -(1/rho_i) (d/n0) sum_j v_j (Pi_i + Pi_j) r_ij w_ij / r_ij^2``."""
+        g = self._geometry(ctx)
         if self.conservative:
-            sg = ops.symmetric_gradient(ctx.pairs, ctx.w_v, big_p, ctx.n0_w, scale=ctx.scale)
+            sg = ops.symmetric_gradient_from_geometry(ctx.pairs, g, big_p)
         else:
-            sg = ops.gradient(ctx.pairs, ctx.w_v, big_p, ctx.n0_w, scale=ctx.scale)
+            sg = ops.gradient_from_geometry(ctx.pairs, g, big_p)
         return -sg / ctx.rho[:, None]
 
     def acceleration(self, ctx):
-        grad_p = ops.gradient(ctx.pairs, ctx.w_v, ctx.p, ctx.n0_w, scale=ctx.scale)
+        grad_p = ops.gradient_from_geometry(ctx.pairs, self._geometry(ctx), ctx.p)
         force = self._force(ctx, ctx.rho * ctx.p)
         ctx.pressure_force = force  # the whole -grad P/rho at t^n, for the force step limit
         return force + grad_p
@@ -215,7 +224,14 @@ class IdealGas(Material):
         return 1.0 / (ctx.dt**2 * (ctx.params.gamma - 1.0) * jnp.maximum(p_star, floor))
 
     def divergence(self, ctx, u):
-        return ops.divergence(ctx.pairs, ctx.w_v, u, ctx.n0_w, scale=ctx.scale)
+        # the same field is asked for more than once a step (u^{n+1}: the continuity density
+        # and the viscosity switch); the memo keeps u itself, so its id cannot be reused
+        key = ("gas_divergence", id(u))
+        hit = ctx.memo.get(key)
+        if hit is None or hit[0] is not u:
+            hit = (u, ops.divergence_from_geometry(ctx.pairs, self._geometry(ctx), u))
+            ctx.memo[key] = hit
+        return hit[1]
 
     def signal_speed(self, state, params):
         rho = jnp.maximum(state.density, jnp.finfo(state.density.dtype).tiny)
@@ -334,6 +350,10 @@ class Viscosity(Effect):
 def _pair_geometry(ctx):
     """``s_ij r_ij`` ``(N, K, d)`` with ``s_ij = d/n0`` or, for corrected materials,
     ``(s_i + s_j)/2`` (symmetric in ``ij``, so pair forces and fluxes stay antisymmetric)."""
+    return ctx.cached("pair_geometry", lambda: _pair_geometry_of(ctx))
+
+
+def _pair_geometry_of(ctx):
     if ctx.scale is None:
         return (ctx.config.dim / ctx.n0_w) * ctx.pairs.rij
     s_ij = 0.5 * (ctx.scale[0] + ctx.scale[1])
@@ -354,6 +374,10 @@ def _pair_factor(ctx):
 
     Both are 1 between equal particles at the lattice density.
     """
+    return ctx.cached("pair_factor", lambda: _pair_factor_of(ctx))
+
+
+def _pair_factor_of(ctx):
     m = ctx.state.mass
     mj = ctx.pairs.gather(m)
     if ctx.volume is not None:
@@ -395,6 +419,10 @@ class ArtificialViscosity(Effect):
         return a_ij, pr.av_beta * a_ij / pr.av_alpha
 
     def _q(self, ctx):
+        """``(f_ij q_ij w_ij / r_ij^2, s_ij r_ij)``, once a step (force and heating share it)."""
+        return ctx.cached(("av_q", self), lambda: self._q_of(ctx))
+
+    def _q_of(self, ctx):
         st = ctx.state
         h = self.smoothing * ctx.config.l0
         uij = st.velocity[:, None, :] - ctx.pairs.gather(st.velocity)  # u_i - u_j

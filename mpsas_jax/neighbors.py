@@ -114,6 +114,24 @@ class NeighborSearch:
             nbrs = dataclasses.replace(nbrs, cell_list_fn=cached)
         return nbrs
 
+    def grown_capacity(self, capacity: int, probes=()) -> int:
+        """The capacity to reallocate with after a chunk overflowed a list of ``capacity``.
+
+        At least ``1.25 capacity + 8`` (so that repeated overflows terminate), and at least
+        the capacity :meth:`allocate` gives at each of ``probes``, the positions the overflowed
+        chunk reached (a guess at the compression ahead; non-finite probes are skipped). The
+        probe is capped at 4x ``capacity``: an overflowed chunk may have let particles clump.
+        Sizing from the probe instead of doubling keeps the buffer near what the run needs
+        (every pair slot costs work in every operator, forward and backward).
+        """
+        need = int(1.25 * capacity) + 8
+        for probe in probes:
+            probe = np.asarray(probe)
+            if np.all(np.isfinite(probe)):
+                got = int(self.allocate(probe).idx.shape[-1])
+                need = max(need, min(got, 4 * capacity))
+        return need
+
     def update(self, position, nbrs):
         """Update inside ``jit``; check ``overflowed(nbrs)`` on the host afterwards."""
         return self._fn().update(jax.lax.stop_gradient(position), nbrs)

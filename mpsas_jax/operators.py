@@ -35,6 +35,10 @@ __all__ = [
     "symmetric_gradient",
     "divergence",
     "laplacian",
+    "gradient_geometry",
+    "gradient_from_geometry",
+    "symmetric_gradient_from_geometry",
+    "divergence_from_geometry",
 ]
 
 
@@ -67,7 +71,10 @@ def correction_matrix(pairs: Pairs, w, n0):
     """
     d = pairs.rij.shape[-1]
     c = _w_over_r2(pairs, w)
-    mom = jnp.einsum("nk,nka,nkb->nab", c, pairs.rij, pairs.rij)
+    # elementwise products, not einsum: XLA's CPU dot_general with these tiny contractions is
+    # slower, forward and (twice as much) in its transpose
+    r = pairs.rij
+    mom = jnp.sum(c[..., None, None] * r[..., :, None] * r[..., None, :], axis=1)
     eye = jnp.eye(d, dtype=mom.dtype)
     det = jnp.linalg.det(mom)
     scale = (n0 / d) ** d
@@ -86,8 +93,9 @@ def central_scales(pairs: Pairs, B):
     """
     pos = pairs.r2 > 0
     rhat = pairs.rij / jnp.sqrt(jnp.where(pos, pairs.r2, 1.0))[..., None]
-    s_i = jnp.einsum("nka,nab,nkb->nk", rhat, B, rhat)
-    s_j = jnp.einsum("nka,nkab,nkb->nk", rhat, pairs.gather(B), rhat)
+    outer = rhat[..., :, None] * rhat[..., None, :]  # (N, K, d, d), shared by both sides
+    s_i = jnp.sum(outer * B[:, None], axis=(-2, -1))
+    s_j = jnp.sum(outer * pairs.gather(B), axis=(-2, -1))
     return s_i, s_j
 
 
@@ -96,6 +104,41 @@ def _scales(scale, c, d, n0):
     if scale is None:
         return (d / n0) * c, (d / n0) * c
     return c * scale[0], c * scale[1]
+
+
+def gradient_geometry(pairs: Pairs, w, n0, scale=None):
+    """Pair vectors ``(g_i, g_j)`` ``(N, K, d)``: ``g_i = s_i r_ij w_ij / |r_ij|^2`` (and ``s_j``
+    for ``g_j``; ``s = d/n0`` without ``scale``).
+
+    Every first-derivative operator below is a sum over ``k`` of these vectors times neighbour
+    differences. A step that applies several of them with the same weights computes the
+    geometry once (``*_from_geometry``): the values are the same, and under reverse-mode AD the
+    cotangents of all of them meet on ``g`` before the one transpose of the weight and
+    distance arithmetic, instead of each operator transposing its own copy.
+    """
+    d = pairs.rij.shape[-1]
+    ci, cj = _scales(scale, _w_over_r2(pairs, w), d, n0)
+    gi = ci[..., None] * pairs.rij
+    gj = gi if scale is None else cj[..., None] * pairs.rij
+    return gi, gj
+
+
+def gradient_from_geometry(pairs: Pairs, geometry, phi):
+    """:func:`gradient` (not stabilised) from :func:`gradient_geometry`."""
+    phi_j = pairs.gather(phi)
+    return jnp.sum((phi_j - phi[:, None])[..., None] * geometry[0], axis=1)
+
+
+def symmetric_gradient_from_geometry(pairs: Pairs, geometry, phi):
+    """:func:`symmetric_gradient` from :func:`gradient_geometry`."""
+    gi, gj = geometry
+    return jnp.sum(phi[:, None, None] * gi + pairs.gather(phi)[..., None] * gj, axis=1)
+
+
+def divergence_from_geometry(pairs: Pairs, geometry, u):
+    """:func:`divergence` from :func:`gradient_geometry`."""
+    du = pairs.gather(u) - u[:, None, :]
+    return jnp.sum(du * geometry[0], axis=(1, 2))
 
 
 def gradient(pairs: Pairs, w, phi, n0, *, stabilise: bool = False, scale=None):

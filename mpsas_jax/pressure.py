@@ -63,14 +63,13 @@ class PressureSystem:
         return self.active * d + (1.0 - self.active)
 
 
-def _pcg_loop(matvec, b, x0, *, tol, atol, maxiter, precond):
-    """Preconditioned CG (Hestenes & Stiefel 1952) from ``x0``; stops when ``|r| <=
+def _pcg_loop(matvec, b, *, tol, atol, maxiter, precond):
+    """Preconditioned CG (Hestenes & Stiefel 1952) from ``x = 0``; stops when ``|r| <=
     max(tol |b|, atol)`` or after ``maxiter`` iterations. Returns ``(x, iterations)``."""
     bs = jnp.vdot(b, b)
     stop2 = jnp.maximum(tol**2 * bs, atol**2)
-    r0 = b - matvec(x0)
-    z0 = precond(r0)
-    carry = (x0, r0, z0, jnp.vdot(r0, z0), jnp.asarray(0, jnp.int32))
+    z0 = precond(b)
+    carry = (jnp.zeros_like(b), b, z0, jnp.vdot(b, z0), jnp.asarray(0, jnp.int32))
 
     def cond(c):
         _, r, _, _, k = c
@@ -94,19 +93,32 @@ def _pcg_loop(matvec, b, x0, *, tol, atol, maxiter, precond):
 def pcg(matvec, b, x0, *, tol: float, atol: float, maxiter: int, precond):
     """Solve the symmetric positive-definite system ``matvec(x) = b`` by preconditioned CG.
 
-    Returns ``(x, iterations)``. The derivative of ``x`` with respect to everything ``matvec``
-    and ``b`` depend on is the implicit one, ``A dx = db - dA x``, taken by a second CG solve
-    (``lax.custom_linear_solve`` with ``symmetric=True``); ``x0`` and the preconditioner carry
-    no derivative. ``iterations`` is an integer diagnostic.
+    Stops when ``|b - A x| <= max(tol |b|, atol)``. Returns ``(x, iterations)``.
+
+    The warm start enters as a correction: ``x = x0 + d`` with ``A d = b - A x0``, and ``d`` is
+    solved from 0 inside ``lax.custom_linear_solve`` (``symmetric=True``). The derivative is then
+    exactly the implicit one, ``A dx = db - dA x`` (``dx = A^-1 (db - dA x0) - A^-1 dA d``), and
+    the tangent and adjoint solves that differentiation adds also start from 0, not from the
+    primal warm start, which is no guess at all for them. ``x0`` and the preconditioner carry
+    no derivative. ``iterations`` is an integer diagnostic (of the primal solve).
     """
     x0 = jax.lax.stop_gradient(x0)
+    r0 = b - matvec(x0)
+    # the primal criterion |r| <= tol |b| as a relative tolerance on r0; the same number then
+    # serves the tangent/adjoint solves, never looser than tol
+    bn, rn = jax.lax.stop_gradient((jnp.linalg.norm(b), jnp.linalg.norm(r0)))
+    rel = tol * bn / jnp.where(rn > 0, rn, 1.0)
 
     def run(mv, rhs):
-        return _pcg_loop(mv, rhs, x0, tol=tol, atol=atol, maxiter=maxiter, precond=precond)
+        return _pcg_loop(mv, rhs, tol=rel, atol=atol, maxiter=maxiter, precond=precond)
 
-    return jax.lax.custom_linear_solve(
-        matvec, b, solve=run, transpose_solve=run, symmetric=True, has_aux=True
+    def run_t(mv, rhs):
+        return _pcg_loop(mv, rhs, tol=tol, atol=atol, maxiter=maxiter, precond=precond)
+
+    d, iterations = jax.lax.custom_linear_solve(
+        matvec, r0, solve=run, transpose_solve=run_t, symmetric=True, has_aux=True
     )
+    return x0 + d, iterations
 
 
 def solve(system: PressureSystem, x0, *, tol: float, maxiter: int):

@@ -78,7 +78,14 @@ def make_chunk(config: Config, domain: Domain, steps: int, batched: bool = False
         dt = jnp.where(last, remaining, dt)
         dt = jnp.where(running, dt, jnp.asarray(config.dt_max, dtype))
         overflow = overflow | (nbrs.did_buffer_overflow != 0)
-        new, info = step(state, nbrs.idx, params, dt)
+
+        def idle(_):  # past t_end: no work (forward or backward) for the margin steps
+            zero = jnp.zeros((), dtype)
+            return state, StepInfo(
+                dt=zero, cg_residual=zero, cg_iterations=jnp.zeros((), jnp.int32)
+            )
+
+        new, info = jax.lax.cond(running, lambda _: step(state, nbrs.idx, params, dt), idle, None)
         # the step may shorten dt (force criterion); snap to t_end only if it did not
         last = last & (info.dt >= dt)
         new = new.replace(time=jnp.where(last, t_end, new.time))
@@ -112,18 +119,30 @@ def make_chunk(config: Config, domain: Domain, steps: int, batched: bool = False
         eps = 8 * jnp.finfo(dtype).eps * jnp.maximum(jnp.abs(t_end), 1.0)
 
         def one(carry, _):
+            # The carried list is current for the carried positions: the step uses it, and
+            # the list is brought up to date for the new positions at the end of the step.
+            # Under jax.checkpoint the backward pass then recomputes only the step, never
+            # the (non-differentiable) neighbour update, whose output it does not need.
             state, old, overflow, escaped = carry
             if batched:
-                nbrs = update_batch(state.position, old)
                 fn = jax.vmap(advance, in_axes=(0, 0, 0, 0, 0, None, None))
             else:
-                nbrs = search.update(state.position, old)
                 fn = advance
+            state, overflow, escaped, info = fn(state, old, params, overflow, escaped, t_end, eps)
+            if batched:
+                nbrs = update_batch(state.position, old)
+            else:
+                nbrs = search.update(state.position, old)
+            overflow = overflow | (nbrs.did_buffer_overflow != 0)
             # a rebuild moves the list's reference positions (a diagnostic for the host)
             moved = nbrs.reference_position != old.reference_position
             rebuilt = jnp.any(moved, axis=(-2, -1))
-            state, overflow, escaped, info = fn(state, nbrs, params, overflow, escaped, t_end, eps)
-            info = dataclasses.replace(info, neighbor_rebuilt=rebuilt & (info.dt > 0))
+            # the fullest row of the list this step used: the capacity a run really needs
+            n = old.idx.shape[-2]
+            occupancy = jnp.max(jnp.sum(old.idx < n, axis=-1), axis=-1)
+            info = dataclasses.replace(
+                info, neighbor_rebuilt=rebuilt & (info.dt > 0), neighbor_occupancy=occupancy
+            )
             return (state, nbrs, overflow, escaped), info
 
         shape = state.time.shape  # () or (batch,)

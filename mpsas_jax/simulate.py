@@ -70,7 +70,10 @@ class Result:
       state: final :class:`~mpsas_jax.state.State`.
       stats: ``steps``, ``chunks``, ``reallocations``, ``neighbor_capacity``, ``cg_residual_max``,
         ``cg_iterations`` (total), ``cg_iterations_max`` (one step's worst),
-        ``cg_iterations_per_step``, ``neighbor_rebuilds`` (steps that rebuilt the list), ``dt_min``, ``dt_max``, ``compile_time_s``,
+        ``cg_iterations_per_step``, ``neighbor_rebuilds`` (steps that rebuilt the list),
+        ``neighbor_occupancy`` (the most neighbours one particle had in any step; the
+        capacity the run needed, below ``neighbor_capacity`` after reallocations), ``dt_min``,
+        ``dt_max``, ``compile_time_s``,
         ``wall_time_s`` (run time without compile), ``particle_steps_per_s``.
       frames: snapshots recorded every ``save_every`` of simulated time (plus the first and last).
       scene: the scene that was run; params: the params used.
@@ -369,6 +372,7 @@ def simulate(
         cg_iterations=0,
         cg_iterations_max=0,
         neighbor_rebuilds=0,
+        neighbor_occupancy=0,
         dt_min=float("inf"),
         dt_max=0.0,
         compile_time_s=0.0,
@@ -404,7 +408,9 @@ def simulate(
             stats["compile_time_s"] += seconds
             new_state, new_nbrs, out = chunk(state, nbrs, params, t_end_arr)
             if bool(out.overflow):
-                extra = max(8, cap // 2) * (2 ** stats["reallocations"])
+                need = search.grown_capacity(cap, [new_state.position])
+                have = int(search.allocate(state.position).idx.shape[-1])
+                extra = max(0, need - have)
                 nbrs = search.allocate(state.position, extra_capacity=extra)
                 alloc_position, alloc_extra = state.position, extra
                 stats["reallocations"] += 1
@@ -439,6 +445,8 @@ def simulate(
             stats["cg_iterations"] += int(its.sum())
             stats["cg_iterations_max"] = max(stats["cg_iterations_max"], int(its.max(initial=0)))
             stats["neighbor_rebuilds"] += int(np.sum(np.asarray(out.info.neighbor_rebuilt)))
+            occupancy = int(np.max(np.asarray(out.info.neighbor_occupancy)))
+            stats["neighbor_occupancy"] = max(stats["neighbor_occupancy"], occupancy)
             if taken:
                 stats["dt_min"] = min(stats["dt_min"], float(dts[dts > 0].min()))
                 stats["dt_max"] = max(stats["dt_max"], float(dts.max()))

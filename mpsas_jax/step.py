@@ -66,18 +66,28 @@ class Context:
     u_star: Any = None
     u_new: Any = None
     u_mid: Any = None
+    memo: dict = dataclasses.field(default_factory=dict)
+
+    def cached(self, key, fn):
+        """``fn()`` evaluated once per step under ``key`` (pair arrays that several hooks
+        share: computed once, and transposed once under reverse-mode AD)."""
+        if key not in self.memo:
+            self.memo[key] = fn()
+        return self.memo[key]
 
 
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class StepInfo:
     """Diagnostics of one step: ``dt`` taken, the CG relative residual and iteration count,
-    and (filled in by the rollout) whether the neighbour list was rebuilt before the step."""
+    and (filled in by the rollout) whether the neighbour list was rebuilt after the step and
+    the most neighbours any particle had in the list the step used."""
 
     dt: Any
     cg_residual: Any
     cg_iterations: Any
     neighbor_rebuilt: Any = None
+    neighbor_occupancy: Any = None
 
 
 def stable_dt(config: Config, state: State, params: Params):

@@ -199,8 +199,8 @@ def sweep(
         if bool(np.any(np.asarray(out.overflow))):
             cap = int(nbrs.idx.shape[-1])
             positions = list(np.asarray(state.position))
-            extra = max(8, cap // 2) * (2 ** stats["reallocations"])
-            nbrs = place(_allocate_batch(search, positions, minimum=cap + extra))
+            need = search.grown_capacity(cap, list(np.asarray(new_state.position)))
+            nbrs = place(_allocate_batch(search, positions, minimum=need))
             stats["reallocations"] += 1
             chunk, seconds = compiled((state, nbrs, params, t_end_arr))
             stats["compile_time_s"] += seconds

@@ -98,20 +98,33 @@ def test_traced_run_that_cannot_finish_is_nan_not_wrong():
 
 
 @pytest.mark.slow
+def _theil_sen(x, y):
+    """Median of the pairwise slopes (Theil 1950, Sen 1968): a line fit that ignores a few
+    outlying points."""
+    s = [(y[j] - y[i]) / (x[j] - x[i]) for i in range(len(x)) for j in range(i + 1, len(x))]
+    return float(np.median(s))
+
+
 def test_gradient_over_a_full_default_sod_run_is_finite_and_informative():
     """Default Sod (100 particles along the tube) to t = 0.2, 200 steps: back-propagating through
     the whole run neither blows up nor vanishes. The gradient of the density error agrees within
-    5% for alpha and beta with the median of central differences of the same scheme at
-    h = 0.01, 0.02 and 0.04.
+    5% for alpha and beta with the slope of the loss itself, fitted (Theil-Sen) to 9 runs at
+    alpha = 1 +- 0.04 (and beta = 2 +- 0.04).
 
     The steps are fixed here (dt = 0.2/200, close to the adaptive run's 194 steps) because a
     gradient is taken at frozen step sizes: with adaptive steps the finite difference also sees
-    dt move with alpha (README, limits). The loss is rough on the scale of these differences
-    (switch thresholds, neighbour changes): one difference alone scatters by up to 16% about
-    the gradient (measured on the hexagonal lattice, dL/dbeta: AD -4.59e-6 against -4.96e-6,
-    -4.62e-6 and -4.64e-6 at h = 0.01, 0.02, 0.04; dL/dalpha: AD -9.75e-6 against -9.71e-6,
-    -8.18e-6, -9.72e-6), so a single-h check measures that scatter, not the gradient; the
-    median of three is robust to one outlier.
+    dt move with alpha (README, limits).
+
+    Why a robust fit and not central differences: over 200 steps the loss has small jumps
+    (measured: at alpha = 0.98 it sits 3.0e-7 below the line through its neighbours, on a loss
+    of 6.0e-4 that changes by 8e-7 over the whole +-0.04; and central differences at h = 1e-3,
+    1e-4, 1e-5 give -6.4e-6, +1.4e-6 and +9.7e-4 with the CG run at a fixed iteration count, so
+    the jumps are not CG's stopping test). A difference that straddles one measures the jump:
+    the median of differences at h = 0.01, 0.02, 0.04 that this test used before gave
+    -8.85e-6 (-2.9e-7 at h = 0.02) against AD -9.75e-6 after a change of summation order, where
+    it had given -9.73e-6 before it; the fit gave -9.67e-6 (alpha) and -4.57e-6 (beta, AD
+    -4.59e-6). The short run above checks the gradient to 1e-4; this one, that it survives a
+    whole run.
     """
     sc = m.scenes.shock_tube()
     cfg = sc.config.replace(fixed_dt=True, dt_max=0.2 / 200, force_cfl=0.0, cg_tol=1e-12)
@@ -128,13 +141,15 @@ def test_gradient_over_a_full_default_sod_run_is_finite_and_informative():
             1.0, 2.0
         )
     )
-    hs = (0.01, 0.02, 0.04)
-    fa = [(f(1.0 + h, 2.0) - f(1.0 - h, 2.0)) / (2 * h) for h in hs]
-    fb = [(f(1.0, 2.0 + h) - f(1.0, 2.0 - h)) / (2 * h) for h in hs]
-    print(f"full Sod: dL/dalpha AD {ga:.5e} FD {fa}; dL/dbeta AD {gb:.5e} FD {fb}")
+    d = np.linspace(-0.04, 0.04, 9)
+    center = f(1.0, 2.0)
+    la = [center if x == 0 else f(1.0 + x, 2.0) for x in d]
+    lb = [center if x == 0 else f(1.0, 2.0 + x) for x in d]
+    fa, fb = _theil_sen(d, la), _theil_sen(d, lb)
+    print(f"full Sod: dL/dalpha AD {ga:.5e} fit {fa:.5e}; dL/dbeta AD {gb:.5e} fit {fb:.5e}")
     assert np.isfinite(ga) and np.isfinite(gb)
-    assert abs(ga - np.median(fa)) <= 0.05 * abs(np.median(fa))
-    assert abs(gb - np.median(fb)) <= 0.05 * abs(np.median(fb))
+    assert abs(ga - fa) <= 0.05 * abs(fa)
+    assert abs(gb - fb) <= 0.05 * abs(fb)
 
 
 @pytest.mark.slow
