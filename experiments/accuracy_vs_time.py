@@ -8,8 +8,9 @@ T = t sqrt(2g/a) = 3.2, with both front measures of :mod:`mpsas_jax.validation`)
 with the compile time kept apart, the particle count, steps, CG iterations per step and the
 peak resident memory. Each run is its own subprocess, so its peak memory and compile time are
 its own. The sweep is one factor at a time around the defaults (resolution at 4 levels, the
-CFL number at 3, the CG tolerance at 3, the artificial viscosity at the defaults and at the
-tuned values of ``tune_artificial_viscosity_res100.json``, and float32), plus a few cheap
+CFL number at 3, the CG tolerance at 3, the artificial viscosity at the defaults (tuned by
+``tune_artificial_viscosity.py``) and at the untuned constants they started from (Monaghan's
+alpha = 1, beta = 2, switch 0.1, 0.2: ``av="monaghan"``), and float32), plus a few cheap
 combinations, so that the Pareto front of error against time is populated.
 
 Writes ``accuracy_vs_time.json`` and ``accuracy_vs_time.png`` (Pareto plot) next to itself.
@@ -35,8 +36,8 @@ SOD = [
     dict(resolution=100, cfl=0.4),
     dict(resolution=100, cg_tol=1e-4),
     dict(resolution=100, cg_tol=1e-6),
-    dict(resolution=100, av="tuned"),
-    dict(resolution=200, av="tuned"),
+    dict(resolution=100, av="monaghan"),
+    dict(resolution=200, av="monaghan"),
     dict(resolution=100, dtype="float32"),
     dict(resolution=50, cfl=0.4),
     dict(resolution=200, cfl=0.4),
@@ -74,9 +75,9 @@ def run_one(scene_name, spec):
     if changes:
         scene = scene.replace(config=scene.config.replace(**changes))
     params = scene.params
-    if spec.get("av") == "tuned":
-        tuned = json.loads((HERE / "tune_artificial_viscosity_res100.json").read_text())["tuned"]
-        params = params.replace(**tuned)
+    if spec.get("av") == "monaghan":
+        # the untuned constants the defaults were tuned from (tune_artificial_viscosity.py)
+        params = params.replace(av_alpha=1.0, av_beta=2.0, av_alpha_min=0.1, av_decay=0.2)
     save_every = None if scene_name == "sod" else t_end / 40
     res = m.simulate(scene, t_end, params=params, dtype=dtype, save_every=save_every)
     st = res.stats

@@ -101,6 +101,9 @@ class Params:
         (Tanaka & Masunaga 2010), liquids only.
       av_alpha, av_beta: Monaghan (1992) artificial-viscosity coefficients.
       av_alpha_min, av_decay: Morris & Monaghan (1997) switch: floor of ``alpha`` and decay constant.
+        The defaults (0.90, 2.04, 0.065, 0.110) were tuned by gradient descent on Sod
+        (``experiments/tune_artificial_viscosity.py``, from Monaghan's 1, 2 and Morris &
+        Monaghan's 0.1, 0.2) and checked on a held-out shock tube (README, gradients).
       av_conductivity: Price (2008) artificial-conductivity coefficient ``alpha_u``.
       conductivity: heat conductivity ``kappa`` (for ``HeatConduction``).
       heat_capacity: ``c_v`` of the gas (for ``HeatConduction``; ``T = e / c_v``).
@@ -113,10 +116,10 @@ class Params:
     sound_speed: Any = 1500.0
     rest_density: Any = 1000.0
     relaxation: Any = 0.05
-    av_alpha: Any = 1.0
-    av_beta: Any = 2.0
-    av_alpha_min: Any = 0.1
-    av_decay: Any = 0.2
+    av_alpha: Any = 0.90
+    av_beta: Any = 2.04
+    av_alpha_min: Any = 0.065
+    av_decay: Any = 0.110
     av_conductivity: Any = 1.0
     conductivity: Any = 0.0
     heat_capacity: Any = 1.0

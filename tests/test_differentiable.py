@@ -130,7 +130,9 @@ def test_gradient_over_a_full_default_sod_run_is_finite_and_informative():
     cfg = sc.config.replace(fixed_dt=True, dt_max=0.2 / 200, force_cfl=0.0, cg_tol=1e-12)
     sc = dataclasses.replace(sc, config=cfg)
     loss = _density_loss(sc, 0.2)
-    p0 = sc.params
+    # at Monaghan's alpha = 1, beta = 2 and the switch constants 0.1, 0.2 (the defaults before
+    # the tuned ones), where the figures above were measured
+    p0 = sc.params.replace(av_alpha_min=0.1, av_decay=0.2)
 
     def f(a, b):
         return float(loss(p0.replace(av_alpha=a, av_beta=b)))
