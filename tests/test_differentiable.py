@@ -57,8 +57,12 @@ def test_gradient_matches_central_differences_for_alpha_and_beta():
 
 
 def test_gradient_of_every_param_the_gas_uses_is_finite():
+    # t = 0.05, not shorter: every particle's switch starts at alpha_i = 1, above the default
+    # alpha_max = 0.90, and is clipped to alpha_max until it has decayed below it, so over a
+    # short run the loss does not depend on alpha_min at all (at t = 0.02 its gradient is
+    # exactly 0, correctly for the scheme; at t = 0.05 it is not)
     sc = _short_sod()
-    loss = _density_loss(sc, 0.02)
+    loss = _density_loss(sc, 0.05)
     g = jax.grad(loss)(sc.params.astype(np.float64))
     for name in ("gamma", "av_alpha", "av_beta", "av_alpha_min", "av_decay", "av_conductivity"):
         v = float(getattr(g, name))
