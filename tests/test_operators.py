@@ -95,3 +95,32 @@ def test_include_mask_removes_neighbours():
     w_inc = ops.pair_weights(pairs, re, include)
     assert float(w_inc.sum()) < float(w_all.sum())
     assert float(jnp.abs(jnp.where(pairs.gather(jnp.asarray(include)) == 0, w_inc, 0)).max()) == 0
+
+
+@pytest.mark.parametrize("corrected", [False, True])
+def test_operators_from_shared_geometry_equal_the_plain_ones(corrected, dtype):
+    """The gas applies its gradient, symmetric gradient and divergence from one precomputed
+    pair geometry (``gradient_geometry``); the result is the same sum in another order, so it
+    agrees with the plain operators to round-off, with and without the central scales."""
+    rng = np.random.default_rng(2)
+    pts = lattice(2, 8, jitter=0.3, seed=5)
+    re = 3.1
+    n0 = lattice_constants(2, re)[0]
+    x, pairs, _ = pairs_for(pts, re, dtype)
+    w = ops.pair_weights(pairs, re)
+    scale = ops.central_scales(pairs, ops.correction_matrix(pairs, w, n0)) if corrected else None
+    phi = jnp.asarray(rng.normal(size=len(pts)), dtype)
+    u = jnp.asarray(rng.normal(size=(len(pts), 2)), dtype)
+    g = ops.gradient_geometry(pairs, w, n0, scale=scale)
+    tol = tol_for(dtype, 1e-12, 1e-5)
+    pairs_of_ops = [
+        (ops.gradient_from_geometry(pairs, g, phi), ops.gradient(pairs, w, phi, n0, scale=scale)),
+        (
+            ops.symmetric_gradient_from_geometry(pairs, g, phi),
+            ops.symmetric_gradient(pairs, w, phi, n0, scale=scale),
+        ),
+        (ops.divergence_from_geometry(pairs, g, u), ops.divergence(pairs, w, u, n0, scale=scale)),
+    ]
+    for got, want in pairs_of_ops:
+        scale_of = float(np.max(np.abs(np.asarray(want))))
+        np.testing.assert_allclose(got, want, rtol=tol, atol=tol * scale_of)
