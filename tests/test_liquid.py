@@ -6,8 +6,10 @@
   the free surface, every CG solve converged;
 * dam break, the default scene (920 fluid particles) against Martin & Moyce (1952): the front
   (METHOD.md's largest-x measure) within 12% on average over the points before the far wall;
-* the impact on the far wall (``slow``): through ``T = 6`` nothing is NaN, no particle gets
-  through a wall or out over one.
+* issue 7's long runs (``slow``): the dam break through the impact and the sloshing to
+  ``T = 10`` (in a tank with 8 a walls) and the tank for 10 s: nothing is NaN, no particle gets
+  through a wall, and the bottom pressure does not drift; the tank's oscillation about its mean
+  is a known defect (strict xfail).
 """
 
 import numpy as np
@@ -54,6 +56,73 @@ def test_hydrostatic_tank_has_no_interior_surface_particles(tank_run):
     assert flags[fluid & (y > surface_y - 0.5 * scene.config.l0)].all()
 
 
+@pytest.fixture(scope="module")
+def long_tank_run():
+    scene = m.scenes.hydrostatic()
+    # a frame every 5 steps (1,300 of them): the bottom pressure oscillates from step to step
+    # (see the xfail below), and a mean over 0.05 s frames (130) has a standard error of about
+    # 5% of rho g H, the size of the drift to detect; from every 5th step the late mean's
+    # standard error over 0.5 s blocks is 1.6% (measured)
+    r = m.simulate(scene, 10.0, save_every=1e-3, chunk_steps=5)
+    ref = scene.reference
+    rgh = ref.rho * ref.g * ref.depth
+    t = np.array([f.time for f in r.frames])
+    pb = np.array([bottom_pressure(f, scene) for f in r.frames]) / rgh
+    fluid = np.asarray(r.state.kind) == m.FLUID
+    speed = np.array(
+        [np.sqrt(np.sum(np.asarray(f.velocity)[fluid] ** 2, -1)).max() for f in r.frames]
+    ) / np.sqrt(ref.g * ref.depth)
+    return scene, r, t, pb, speed
+
+
+@pytest.mark.slow
+def test_hydrostatic_tank_ten_seconds_without_drift(long_tank_run):
+    """Issue 7's long run: the default tank for 10 s. Nothing is NaN, no particle gets through
+    a wall, and the bottom pressure does not drift: its mean over the last 5 s is within 5% of
+    its mean over the first 0.5 s (the frames after the start, whose pressure is 0 before the
+    first solve; and of the hydrostatic ``rho g (H - y)`` at the bottom
+    particles' depth), and a straight line fitted through all 10 s changes by less than 5% of
+    ``rho g H``. The oscillation about that mean is another matter (the xfail below)."""
+    scene, r, t, pb, speed = long_tank_run
+    assert r.frames[-1].time == pytest.approx(10.0)
+    dx = scene.reference.depth / scene.options["resolution"] / (np.sqrt(3.0) / 2.0)
+    past = _inside_the_tank(scene, r.frames, scene.reference.width, dx)
+    start, late = pb[(t > 0.0) & (t <= 0.5)].mean(), pb[t >= 5.0].mean()
+    slope = np.polyfit(t[t > 0], pb[t > 0], 1)[0]
+    blocks = [pb[(t >= 5.0 + 0.5 * k) & (t < 5.5 + 0.5 * k)].mean() for k in range(10)]
+    y0 = scene.physical_position(scene.state.position)[:, 1]
+    fluid0 = np.asarray(scene.state.kind) == m.FLUID
+    bottom0 = fluid0 & (y0 < scene.config.l0)
+    hydro = 1.0 - y0[bottom0].mean() / scene.reference.depth  # rho g (H - y) / rho g H
+    print(
+        f"\nhydrostatic 10 s: P_bottom/rho g H first 0.5 s {start:.4f}, last 5 s {late:.4f} "
+        f"(block standard error {np.std(blocks) / np.sqrt(10):.4f}; hydrostatic at that "
+        f"depth {hydro:.4f}), fitted change over 10 s {10 * slope:+.4f}; "
+        f"std over the last 5 s {pb[t >= 5.0].std():.4f}, max|u|/sqrt(gH) {speed.max():.3f}, "
+        f"deepest excursion past a wall line {past:.3f} dx"
+    )
+    assert abs(late / start - 1.0) <= 0.05
+    assert abs(late / hydro - 1.0) <= 0.05
+    assert abs(10.0 * slope) <= 0.05
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="known defect (open issue 7): particle-scale noise grows under the hydrostatic "
+    "pressure from about 1 s (it starts where the surface meets the walls) and saturates near "
+    "0.2-0.3 sqrt(gH); the free-surface flags then flip for 1-5 particles a step, and the "
+    "bottom pressure oscillates about its undrifted mean with a standard deviation near "
+    "0.3 rho g H (single frames from 0 to 4 rho g H)",
+)
+def test_hydrostatic_tank_ten_seconds_stays_quiet(long_tank_run):
+    """The same run held to the 1 s test's quietness: speeds below 0.05 sqrt(gH) and the bottom
+    pressure's standard deviation over the last 5 s within 5% of rho g H."""
+    scene, r, t, pb, speed = long_tank_run
+    assert speed.max() < 0.05
+    assert pb[t >= 5.0].std() <= 0.05
+
+
 def test_dam_break_front_follows_martin_moyce():
     scene = m.scenes.dam_break()
     a = scene.reference.a
@@ -69,26 +138,53 @@ def test_dam_break_front_follows_martin_moyce():
     assert r.stats["cg_residual_max"] <= scene.config.cg_check * scene.config.tolerance(np.float64)
 
 
-@pytest.mark.slow
-def test_dam_break_impact_keeps_the_water_in_the_tank():
-    scene = m.scenes.dam_break()
-    a, width = scene.reference.a, scene.reference.tank_width
-    dx = a / scene.options["resolution"]
-    t_end = 6.0 / np.sqrt(2 * scene.reference.g / a)
-    r = m.simulate(scene, t_end, save_every=t_end / 60)
-    for f in r.frames:
+def _inside_the_tank(scene, frames, width, dx):
+    """Every frame finite, and no fluid particle through a wall: none reaches the second wall
+    layer (one ``dx`` beyond the wall line) on the floor or either side, at any height.
+    Returns the largest excursion past a wall line over all frames, in ``dx``."""
+    worst = -np.inf
+    for f in frames:
         fluid = np.asarray(f.kind) == m.FLUID
         x = scene.physical_position(f.position)[fluid]
-        assert np.all(np.isfinite(x)) and np.all(np.isfinite(np.asarray(f.pressure)))
-        # no particle through a wall: none reaches the second wall layer (one dx beyond the
-        # wall line), on the floor or either side, at any height
-        assert x[:, 0].min() > -dx and x[:, 0].max() < width + dx, f.time
-        assert x[:, 1].min() > -dx, f.time
-    # the water ran up the far wall
-    x = [scene.physical_position(f.position)[np.asarray(f.kind) == m.FLUID] for f in r.frames]
-    run_up = max(np.max(xx[xx[:, 0] > width - 0.25 * a, 1], initial=0.0) for xx in x)
-    print(f"\nimpact: water ran up the far wall to {run_up / a:.2f} a")
-    assert run_up > a
+        assert np.all(np.isfinite(x)) and np.all(np.isfinite(np.asarray(f.pressure))), f.time
+        assert np.all(np.isfinite(np.asarray(f.velocity))), f.time
+        past = max(-x[:, 0].min(), x[:, 0].max() - width, -x[:, 1].min()) / dx
+        assert past < 1.0, (f.time, past)
+        worst = max(worst, past)
+    return worst
+
+
+@pytest.mark.slow
+def test_dam_break_runs_to_T10_through_impact_and_sloshing():
+    """Issue 7's long run: the default dam break (resolution 20) to ``T = t sqrt(2g/a) = 10``,
+    through the impact on the far wall (T ~ 3.2), the run-up and the wave that travels back to
+    the column's wall: nothing is NaN and no particle gets through a wall.
+
+    The tank's walls are 8 a tall instead of the default 3 a. After the impact a thin jet runs
+    up the far wall (this run prints 4.4 a within a/4 of it; 5.3 a anywhere in a one-off run),
+    and the wave that comes back runs up the back wall past 3 a (4.2 a): with the default walls
+    a particle goes over the back wall at T = 7.8 (one-off run; the driver stops with a
+    particle leaving the domain, as it must). The taller walls keep that water in the tank; up
+    to T ~ 4.5, when the water first passes 3 a, the run is the default scene's."""
+    a = 0.146
+    scene = m.scenes.dam_break(tank=(4 * a, 8 * a))
+    width = scene.reference.tank_width
+    tau = 1.0 / np.sqrt(2 * scene.reference.g / a)
+    r = m.simulate(scene, 10.0 * tau, save_every=0.1 * tau)
+    assert r.frames[-1].time == pytest.approx(10.0 * tau)
+    past = _inside_the_tank(scene, r.frames, width, a / scene.options["resolution"])
+    xs = [scene.physical_position(f.position)[np.asarray(f.kind) == m.FLUID] for f in r.frames]
+    run_up = max(np.max(x[x[:, 0] > width - 0.25 * a, 1], initial=0.0) for x in xs)
+    late = [x for x, f in zip(xs, r.frames) if f.time >= 6.0 * tau]
+    assert len(late) >= 5
+    back = max(np.max(x[(x[:, 0] < 0.25 * a), 1], initial=0.0) for x in late)
+    print(
+        f"\ndam break to T = 10: {r.stats['steps']} steps, far-wall run-up {run_up / a:.2f} a, "
+        f"back-wall run-up after T = 6 {back / a:.2f} a, deepest excursion past a wall line "
+        f"{past:.3f} dx"
+    )
+    assert run_up > a  # the water ran up the far wall
+    assert back > a  # and the wave came back and ran up the column's wall
 
 
 def test_hexagonal_lattice_constants_match_the_tank_lattice():

@@ -1,5 +1,7 @@
-"""Property tests (hypothesis): random valid Riemann problems stay finite and positive, and
-float32 agrees with float64 on Sod."""
+"""Property tests (hypothesis): random valid Riemann problems stay finite and positive, randomly
+jittered hydrostatic tanks stay stable, and float32 agrees with float64 on Sod."""
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -9,7 +11,7 @@ from hypothesis import strategies as st
 
 import mpsas_jax as m
 from mpsas_jax.riemann import wave_positions
-from mpsas_jax.validation import shock_tube_errors
+from mpsas_jax.validation import bottom_pressure, shock_tube_errors
 
 
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -37,6 +39,50 @@ def test_random_riemann_problems_stay_finite_and_positive(log_rho_ratio, log_p_r
     assert np.min(np.asarray(s.density)[fluid]) > 0
     assert np.min(np.asarray(s.pressure)[fluid]) > 0
     assert res.stats["cg_residual_max"] < 1e-7
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(amplitude=st.floats(0.0, 0.15), seed=st.integers(0, 2**31 - 1))
+def test_jittered_hydrostatic_tank_stays_stable(amplitude, seed):
+    """The default tank (340 fluid particles) with every fluid particle moved by a uniform
+    random offset of up to ``amplitude dx`` in each direction, left to settle for 0.5 s:
+
+    * nothing is NaN and no particle gets within one spacing of the second wall layer (past a
+      wall line by ``dx``), on the floor or either side;
+    * no fluid particle moves faster than ``sqrt(2 g H)``, the speed of water that fell the
+      whole depth (the water starts at rest; only a numerical instability exceeds it);
+    * the bottom pressure, averaged over the run after its first 0.05 s (a frame every 5
+      steps), is within 10% of the hydrostatic ``rho g (H - y)`` at the bottom particles'
+      depth (the oscillation of the bottom pressure about its mean is large, see
+      ``test_liquid.py``'s xfail; its mean over these 0.5 s is 0.93-1.02 rho g H on five
+      hand-picked jitters up to 0.25 dx, measured).
+
+    Even a 2% jitter stirs the water to 0.17 sqrt(gH) within the 0.5 s (measured), so
+    "stable" here means bounded, not quiet: that is the open defect of the resting tank.
+    """
+    sc = m.scenes.hydrostatic()
+    ref = sc.reference
+    fluid = np.asarray(sc.state.kind) == m.FLUID
+    dx = ref.depth / sc.options["resolution"] / (np.sqrt(3.0) / 2.0)
+    pos = np.array(sc.state.position)
+    rng = np.random.default_rng(seed)
+    pos[fluid] += rng.uniform(-amplitude, amplitude, size=(fluid.sum(), 2)) * dx
+    sc = dataclasses.replace(sc, state=sc.state.replace(position=pos))
+    r = m.simulate(sc, 0.5, save_every=1e-3, chunk_steps=5)
+    t = np.array([f.time for f in r.frames])
+    rgh = ref.rho * ref.g * ref.depth
+    for f in r.frames:
+        for name in ("position", "velocity", "pressure"):
+            assert np.all(np.isfinite(np.asarray(getattr(f, name)))), (name, f.time)
+        x = sc.physical_position(f.position)[fluid]
+        past = max(-x[:, 0].min(), x[:, 0].max() - ref.width, -x[:, 1].min())
+        assert past < dx, f.time
+        speed = np.sqrt(np.sum(np.asarray(f.velocity)[fluid] ** 2, -1)).max()
+        assert speed < np.sqrt(2 * ref.g * ref.depth), f.time
+    pb = np.array([bottom_pressure(f, sc) for f in r.frames]) / rgh
+    y0 = sc.physical_position(pos)[:, 1]
+    hydro = 1.0 - y0[fluid & (y0 < sc.config.l0)].mean() / ref.depth
+    assert pb[t > 0.05].mean() == pytest.approx(hydro, rel=0.10)
 
 
 def test_strong_shock_reflection_at_a_closed_end_stays_in_the_tube():
