@@ -81,8 +81,13 @@ def make_chunk(config: Config, domain: Domain, steps: int, batched: bool = False
 
         def idle(_):  # past t_end: no work (forward or backward) for the margin steps
             zero = jnp.zeros((), dtype)
+            none = jnp.full((), -1, jnp.int32)
             return state, StepInfo(
-                dt=zero, cg_residual=zero, cg_iterations=jnp.zeros((), jnp.int32)
+                dt=zero,
+                cg_residual=zero,
+                cg_iterations=jnp.zeros((), jnp.int32),
+                nonfinite_prediction=none,
+                nonfinite_state=none,
             )
 
         new, info = jax.lax.cond(running, lambda _: step(state, nbrs.idx, params, dt), idle, None)
@@ -97,6 +102,8 @@ def make_chunk(config: Config, domain: Domain, steps: int, batched: bool = False
             dt=jnp.where(running, info.dt, 0.0),
             cg_residual=jnp.where(running, info.cg_residual, 0.0),
             cg_iterations=jnp.where(running, info.cg_iterations, 0),
+            nonfinite_prediction=jnp.where(running, info.nonfinite_prediction, -1),
+            nonfinite_state=jnp.where(running, info.nonfinite_state, -1),
         )
         return state, overflow, escaped, info
 

@@ -259,6 +259,45 @@ def _first_bad(state: State):
     return None
 
 
+def _nonfinite_message(bad, new_state, info, state, step0):
+    """Where a chunk went non-finite: the step (counted from 0), its start time, the quantity
+    and the particle where it appeared first (from the per-step ``StepInfo`` indices)."""
+    pred = np.asarray(info.nonfinite_prediction)
+    post = np.asarray(info.nonfinite_state)
+    dts = np.nan_to_num(np.asarray(info.dt, dtype=np.float64))
+    hit = np.flatnonzero((pred >= 0) | (post >= 0))
+    n_bad = int(np.sum(~_finite_rows(new_state)))
+    quantity, first = bad
+    if hit.size == 0:  # not expected: the state went bad outside the steps' own outputs
+        return (
+            f"non-finite {quantity} at particle {first} after steps {step0}.. (t = "
+            f"{float(state.time):.6g}); the last good state is in err.last_good_state."
+        )
+    k = int(hit[0])
+    t_k = float(state.time) + float(dts[:k].sum())
+    where = (
+        f"it appeared first in the effects' acceleration of particle {int(pred[k])} "
+        "(the prediction)"
+        if pred[k] >= 0
+        else f"it appeared first after the pressure solve, at particle {int(post[k])}"
+    )
+    return (
+        f"non-finite {quantity} (at {n_bad} of {new_state.num_particles} particles by the end "
+        f"of the chunk) in step {step0 + k} at t = {t_k:.6g}: {where}. The last good state "
+        f"(t = {float(state.time):.6g}, step {step0}) is in err.last_good_state. Try a smaller "
+        "cfl or dt_max, or check the effects' inputs."
+    )
+
+
+def _finite_rows(state: State):
+    ok = np.ones(state.num_particles, bool)
+    for name in ("position", "velocity", "density", "pressure", "energy"):
+        arr = np.asarray(getattr(state, name))
+        fin = np.isfinite(arr)
+        ok &= fin if fin.ndim == 1 else fin.all(-1)
+    return ok
+
+
 def _simulate_traced(scene, t_end, params, dtype, scan_steps):
     sizes = plan(scene, t_end, dtype)
     steps = sizes.steps if scan_steps is None else int(scan_steps)
@@ -421,9 +460,7 @@ def simulate(
             bad = _first_bad(new_state)
             if bad is not None:
                 raise SimulationError(
-                    f"non-finite {bad[0]} at particle {bad[1]} within steps {step0}.."
-                    f"{step0 + taken} (t = {float(state.time):.6g}..{float(new_state.time):.6g});"
-                    " the last good state is in err.last_good_state. Try a smaller cfl or dt_max.",
+                    _nonfinite_message(bad, new_state, out.info, state, step0),
                     last_good_state=state,
                 )
             if bool(out.escaped):

@@ -33,7 +33,7 @@ from .neighbors import Domain, Pairs, build_pairs
 from .pressure import PressureSystem, solve
 from .state import DUMMY, FLUID, Params, State
 
-__all__ = ["Context", "StepInfo", "make_step", "stable_dt"]
+__all__ = ["Context", "StepInfo", "first_nonfinite", "make_step", "stable_dt"]
 
 
 @dataclasses.dataclass
@@ -80,14 +80,37 @@ class Context:
 @dataclasses.dataclass(frozen=True)
 class StepInfo:
     """Diagnostics of one step: ``dt`` taken, the CG relative residual and iteration count,
-    and (filled in by the rollout) whether the neighbour list was rebuilt after the step and
-    the most neighbours any particle had in the list the step used."""
+    where a non-finite value first appeared (``-1``: nowhere), and (filled in by the rollout)
+    whether the neighbour list was rebuilt after the step and the most neighbours any particle
+    had in the list the step used.
+
+    ``nonfinite_prediction`` is the first particle whose summed effect acceleration ``sum(a)``
+    of the prediction is not finite (an effect went wrong), and ``nonfinite_state`` the first
+    particle with a non-finite value in the new state. The pressure solve couples every
+    particle (and the force time-step limit every acceleration), so a fault in one
+    acceleration reaches the whole state within the same step: the prediction's index is the
+    one that names the culprit.
+    """
 
     dt: Any
     cg_residual: Any
     cg_iterations: Any
+    nonfinite_prediction: Any = None
+    nonfinite_state: Any = None
     neighbor_rebuilt: Any = None
     neighbor_occupancy: Any = None
+
+
+def first_nonfinite(*arrays):
+    """Index (int32) of the first particle with a non-finite entry in any of ``arrays`` (each
+    ``(N,)`` or ``(N, d)``), or ``-1``."""
+    ok = None
+    for a in arrays:
+        fin = jnp.isfinite(a)
+        fin = fin if fin.ndim == 1 else jnp.all(fin, axis=-1)
+        ok = fin if ok is None else ok & fin
+    bad = ~ok
+    return jnp.where(jnp.any(bad), jnp.argmax(bad), -1).astype(jnp.int32)
 
 
 def stable_dt(config: Config, state: State, params: Params):
@@ -263,6 +286,14 @@ def make_step(config: Config, domain: Domain):
         for e in effects:
             with jax.named_scope(type(e).__name__):
                 new = e.update_state(ctx, new)
-        return new, StepInfo(dt=dt, cg_residual=residual, cg_iterations=iterations)
+        return new, StepInfo(
+            dt=dt,
+            cg_residual=residual,
+            cg_iterations=iterations,
+            nonfinite_prediction=first_nonfinite(a),
+            nonfinite_state=first_nonfinite(
+                new.position, new.velocity, new.density, new.pressure, new.energy
+            ),
+        )
 
     return step

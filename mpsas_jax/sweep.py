@@ -211,9 +211,22 @@ def sweep(
             bad = ~np.isfinite(arr.reshape(b, -1))
             if bad.any():
                 k = int(np.argwhere(bad.any(-1))[0][0])
+                pred = np.asarray(out.info.nonfinite_prediction)[k]
+                post = np.asarray(out.info.nonfinite_state)[k]
+                hit = np.flatnonzero((pred >= 0) | (post >= 0))
+                where = ""
+                if hit.size:
+                    j = int(hit[0])
+                    src = (
+                        "the effects' acceleration" if pred[j] >= 0 else "the state after the solve"
+                    )
+                    where = (
+                        f", first in {src} of particle {int(pred[j] if pred[j] >= 0 else post[j])}"
+                        f" in the chunk's step {j}"
+                    )
                 raise SimulationError(
-                    f"sweep member {k}: non-finite {name} near t = "
-                    f"{float(np.asarray(state.time)[k]):.6g}; params "
+                    f"sweep member {k}: non-finite {name} in the chunk from t = "
+                    f"{float(np.asarray(state.time)[k]):.6g}{where}; params "
                     f"{_member(params, k).to_dict()}",
                     last_good_state=state,
                 )

@@ -102,3 +102,53 @@ def test_failed_run_saves_its_last_good_state(tmp_path):
         m.simulate(bad, 0.05, checkpoint_dir=tmp_path)
     saved = np.load(tmp_path / "last_good.npz")
     np.testing.assert_array_equal(saved["position"], np.asarray(err.value.last_good_state.position))
+
+
+@dataclasses.dataclass(frozen=True)
+class _Poison(m.effects.Effect):
+    """A fault for the test below: from ``t_bad`` on, particle ``k``'s acceleration is NaN."""
+
+    k: int = 0
+    t_bad: float = 0.0
+
+    def acceleration(self, ctx):
+        import jax.numpy as jnp
+
+        v = ctx.state.velocity
+        hit = (jnp.arange(v.shape[0]) == self.k)[:, None] & (ctx.state.time >= self.t_bad)
+        return jnp.where(hit, jnp.nan, jnp.zeros_like(v))
+
+
+def test_a_nan_mid_run_stops_with_step_time_quantity_and_particle(tmp_path):
+    """A NaN injected into one particle's acceleration from ``t = 0.03`` on is caught at the end
+    of its chunk: the error names the quantity, the step where it appeared and its time, and
+    the particle whose acceleration it came from (by the end of the step the pressure solve
+    has spread it to every particle); the last good state is finite, from before the fault,
+    equal to the clean run's, and saved when output was asked for."""
+    sc = _scene()
+    k = int(np.flatnonzero(np.asarray(sc.state.kind) == m.FLUID)[5])
+    bad = sc.replace(config=sc.config.replace(effects=sc.config.effects + (_Poison(k, 0.03),)))
+    with pytest.raises(m.SimulationError) as err:
+        m.simulate(bad, 0.08, checkpoint_dir=tmp_path)
+    msg = str(err.value)
+    good = err.value.last_good_state
+    # the poisoned step is the first that starts at t >= 0.03, counted from 0 (a clean run
+    # with a frame after every step gives the step start times)
+    one = sc.replace(config=sc.config.replace(chunk_steps=1))
+    ends = [f.time for f in m.simulate(one, 0.08, save_every=1e-9).frames[1:]]
+    starts = np.array([0.0] + ends[:-1])
+    step_bad = int(np.sum(starts < 0.03))
+    assert f"in the effects' acceleration of particle {k} " in msg, msg
+    assert f"in step {step_bad} at t = " in msg, msg
+    assert "non-finite position" in msg and "last good state" in msg
+    assert float(good.time) <= starts[step_bad] * (1 + 1e-12)
+    for f in ("position", "velocity", "density", "pressure", "energy"):
+        assert np.all(np.isfinite(np.asarray(getattr(good, f)))), f
+    # up to the fault the poisoned run is the clean one (the same chunks, to the same t_end)
+    frames = m.simulate(sc, 0.08, save_every=1e-9).frames
+    same = [f for f in frames if f.time == float(good.time)]
+    assert len(same) == 1
+    for f in ("position", "velocity", "density", "pressure", "energy"):
+        np.testing.assert_array_equal(np.asarray(getattr(good, f)), getattr(same[0], f))
+    saved = np.load(tmp_path / "last_good.npz")
+    np.testing.assert_array_equal(saved["velocity"], np.asarray(good.velocity))
