@@ -16,6 +16,7 @@ Writes ``experiments/long_runs.json`` and ``long_runs.png``::
 from __future__ import annotations
 
 import json
+import os
 import time
 from pathlib import Path
 
@@ -28,6 +29,7 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from differentiable_benchmark import cpu_name  # noqa: E402  (experiments/ is on sys.path)
 
 import mpsas_jax as m  # noqa: E402
 from mpsas_jax.validation import bottom_pressure  # noqa: E402
@@ -136,8 +138,14 @@ def dam_break(t_end=10.0):
 
 
 def main():
-    out = {"hydrostatic": hydrostatic(), "dam_break": dam_break()}
+    out = {
+        "machine": {"cpu": cpu_name(), "cores": os.cpu_count(), "device": str(jax.devices()[0])},
+        "hydrostatic": hydrostatic(),
+        "dam_break": dam_break(),
+    }
     for name, rec in out.items():
+        if name == "machine":
+            continue
         print(name, {k: v for k, v in rec.items() if not isinstance(v, (dict, list))})
     (HERE / "long_runs.json").write_text(json.dumps(out, indent=1))
 
