@@ -80,7 +80,7 @@ def test_sound_speed_default_scheme(nx):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known defect (open issue): on a square lattice the conservative symmetric "
+    reason="known defect (README, Status and limits): on a square lattice the conservative symmetric "
     "pressure force adds the zeroth-order term 2 P_i sum_j v_j s_i r_ij w/r^2 on top of the "
     "continuity density's response (measured c = 1.039 at 64 per wavelength, 1.078 at 128, "
     "where the square lattice also shears away); the shock tube therefore uses a hexagonal "

@@ -105,7 +105,7 @@ def test_viscosity_damps_shear_wave():
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known defect (open issue): the conservative symmetric pressure force feeds internal "
+    reason="known defect (README, Status and limits): the conservative symmetric pressure force feeds internal "
     "energy into an inviscid shear wave (kinetic energy +2.4% by t = 0.1 at radius 3.5 l0)",
 )
 def test_conservative_gas_shear_energy():

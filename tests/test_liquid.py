@@ -109,11 +109,11 @@ def test_hydrostatic_tank_ten_seconds_without_drift(long_tank_run):
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="known defect (open issue 7): particle-scale noise grows under the hydrostatic "
-    "pressure from about 1 s (it starts where the surface meets the walls) and saturates near "
-    "0.2-0.3 sqrt(gH); the free-surface flags then flip for 1-5 particles a step, and the "
-    "bottom pressure oscillates about its undrifted mean with a standard deviation of "
-    "0.45 rho g H from step to step (measured: max speed 0.345 sqrt(gH))",
+    reason="known defect (README, Status and limits): particle-scale noise grows under the "
+    "hydrostatic pressure from about 1 s (it starts in the top rows, strongest at the walls) "
+    "and saturates near 0.2-0.35 sqrt(gH); the free-surface flags then flip for 1-5 particles "
+    "a step, and the bottom pressure oscillates about its undrifted mean with a standard "
+    "deviation of 0.45 rho g H from step to step (measured: max speed 0.345 sqrt(gH))",
 )
 def test_hydrostatic_tank_ten_seconds_stays_quiet(long_tank_run):
     """The same run held to the 1 s test's quietness: speeds below 0.05 sqrt(gH) and the bottom
