@@ -259,6 +259,14 @@ def _first_bad(state: State):
     return None
 
 
+def _next_multiple(t, every, tol):
+    """The first multiple of ``every`` after ``t + tol`` (closed form: a ``save_every`` far
+    below the step would otherwise cost one loop pass per multiple skipped)."""
+    k = np.floor((t + tol) / every) + 1.0
+    nxt = k * every
+    return nxt if nxt > t + tol else nxt + every
+
+
 def _nonfinite_message(bad, new_state, info, state, step0):
     """Where a chunk went non-finite: the step (counted from 0), its start time, the quantity
     and the particle where it appeared first (from the per-step ``StepInfo`` indices)."""
@@ -498,13 +506,11 @@ def simulate(
             state, nbrs = new_state, new_nbrs
             if next_ckpt is not None and float(state.time) >= next_ckpt - 1e-12 * t_end:
                 write_checkpoint()
-                while next_ckpt <= float(state.time) + 1e-12 * t_end:
-                    next_ckpt += checkpoint_every
+                next_ckpt = _next_multiple(float(state.time), checkpoint_every, 1e-12 * t_end)
             t_now = float(state.time)
             if next_save is not None and t_now >= next_save - 1e-12 * t_end:
                 frames.append(_frame(state))
-                while next_save <= t_now + 1e-12 * t_end:
-                    next_save += save_every
+                next_save = _next_multiple(t_now, save_every, 1e-12 * t_end)
             if bar is not None:
                 elapsed = _time.perf_counter() - t_start - stats["compile_time_s"]
                 bar.n = min(t_now, t_end)

@@ -135,7 +135,7 @@ def test_a_nan_mid_run_stops_with_step_time_quantity_and_particle(tmp_path):
     # the poisoned step is the first that starts at t >= 0.03, counted from 0 (a clean run
     # with a frame after every step gives the step start times)
     one = sc.replace(config=sc.config.replace(chunk_steps=1))
-    ends = [f.time for f in m.simulate(one, 0.08, save_every=1e-9).frames[1:]]
+    ends = [f.time for f in m.simulate(one, 0.08, save_every=1e-6).frames[1:]]
     starts = np.array([0.0] + ends[:-1])
     step_bad = int(np.sum(starts < 0.03))
     assert f"in the effects' acceleration of particle {k} " in msg, msg
@@ -145,10 +145,22 @@ def test_a_nan_mid_run_stops_with_step_time_quantity_and_particle(tmp_path):
     for f in ("position", "velocity", "density", "pressure", "energy"):
         assert np.all(np.isfinite(np.asarray(getattr(good, f)))), f
     # up to the fault the poisoned run is the clean one (the same chunks, to the same t_end)
-    frames = m.simulate(sc, 0.08, save_every=1e-9).frames
+    frames = m.simulate(sc, 0.08, save_every=1e-6).frames
     same = [f for f in frames if f.time == float(good.time)]
     assert len(same) == 1
     for f in ("position", "velocity", "density", "pressure", "energy"):
         np.testing.assert_array_equal(np.asarray(getattr(good, f)), getattr(same[0], f))
     saved = np.load(tmp_path / "last_good.npz")
     np.testing.assert_array_equal(saved["velocity"], np.asarray(good.velocity))
+
+
+def test_a_save_interval_below_the_step_records_every_chunk():
+    """``save_every`` far below the time step gives one frame per chunk (plus the first), at
+    the chunk ends; the next save time is found in closed form (a loop over the skipped
+    multiples, as the driver once had, takes 1e8 passes per step here and never finishes)."""
+    sc = _scene()
+    r = m.simulate(sc, 0.02, save_every=1e-12)
+    assert len(r.frames) == r.stats["chunks"] + 1
+    times = [f.time for f in r.frames]
+    assert times[0] == 0.0 and times[-1] == pytest.approx(0.02)
+    assert np.all(np.diff(times) > 0)

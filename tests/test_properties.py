@@ -42,6 +42,7 @@ def test_random_riemann_problems_stay_finite_and_positive(log_rho_ratio, log_p_r
 
 
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@example(amplitude=0.15, seed=453)  # failed when the mean was taken every 5th step (see below)
 @given(amplitude=st.floats(0.0, 0.15), seed=st.integers(0, 2**31 - 1))
 def test_jittered_hydrostatic_tank_stays_stable(amplitude, seed):
     """The default tank (340 fluid particles) with every fluid particle moved by a uniform
@@ -51,11 +52,15 @@ def test_jittered_hydrostatic_tank_stays_stable(amplitude, seed):
       wall line by ``dx``), on the floor or either side;
     * no fluid particle moves faster than ``sqrt(2 g H)``, the speed of water that fell the
       whole depth (the water starts at rest; only a numerical instability exceeds it);
-    * the bottom pressure, averaged over the run after its first 0.05 s (a frame every 5
-      steps), is within 10% of the hydrostatic ``rho g (H - y)`` at the bottom particles'
-      depth (the oscillation of the bottom pressure about its mean is large, see
-      ``test_liquid.py``'s xfail; its mean over these 0.5 s is 0.93-1.02 rho g H on five
-      hand-picked jitters up to 0.25 dx, measured).
+    * the bottom pressure, averaged over every step after the first 0.05 s, is within 10% of
+      the hydrostatic ``rho g (H - y)`` at the bottom particles' depth. The bottom pressure
+      swings from step to step (standard deviation about 0.3-0.45 rho g H, lag-1
+      autocorrelation -0.44; ``test_liquid.py``'s xfail), so the mean needs every step: from
+      every 5th step (66 samples) its standard error is about 5%, and hypothesis found a
+      jitter (0.15 dx, seed 453) whose every-5th-step mean came out 1.093 against 0.976, while
+      its every-step mean is 0.981 (a clean-clone CI run, then one-off runs; the per-phase
+      means of every 5th step of that run range over 0.93-1.10). Every step (327 samples)
+      gives a standard error under 2%.
 
     Even a 2% jitter stirs the water to 0.17 sqrt(gH) within the 0.5 s (measured), so
     "stable" here means bounded, not quiet: that is the open defect of the resting tank.
@@ -68,7 +73,7 @@ def test_jittered_hydrostatic_tank_stays_stable(amplitude, seed):
     rng = np.random.default_rng(seed)
     pos[fluid] += rng.uniform(-amplitude, amplitude, size=(fluid.sum(), 2)) * dx
     sc = dataclasses.replace(sc, state=sc.state.replace(position=pos))
-    r = m.simulate(sc, 0.5, save_every=1e-3, chunk_steps=5)
+    r = m.simulate(sc, 0.5, save_every=1e-6, chunk_steps=1)  # a frame after every step
     t = np.array([f.time for f in r.frames])
     rgh = ref.rho * ref.g * ref.depth
     for f in r.frames:
