@@ -248,14 +248,20 @@ def check_params(params, scene) -> Params:
     return params
 
 
+def _nonfinite_rows(state: State):
+    """``{quantity: (N,) bool}``: the particles with a non-finite entry in each quantity."""
+    rows = {}
+    for name in ("position", "velocity", "density", "pressure", "energy"):
+        bad = ~np.isfinite(np.asarray(getattr(state, name)))
+        rows[name] = bad if bad.ndim == 1 else bad.any(-1)
+    return rows
+
+
 def _first_bad(state: State):
     """(quantity, particle) of the first non-finite value, or None."""
-    for name in ("position", "velocity", "density", "pressure", "energy"):
-        arr = np.asarray(getattr(state, name))
-        bad = ~np.isfinite(arr)
+    for name, bad in _nonfinite_rows(state).items():
         if bad.any():
-            idx = int(np.argwhere(bad)[0][0])
-            return name, idx
+            return name, int(np.argmax(bad))
     return None
 
 
@@ -267,43 +273,45 @@ def _next_multiple(t, every, tol):
     return nxt if nxt > t + tol else nxt + every
 
 
+def fault_origin(nonfinite_prediction, nonfinite_state):
+    """``(step, source, particle)`` of the first step of a chunk whose ``StepInfo`` flags a
+    non-finite value (``source``: ``"acceleration"`` or ``"state"``), or None."""
+    pred = np.asarray(nonfinite_prediction)
+    post = np.asarray(nonfinite_state)
+    hit = np.flatnonzero((pred >= 0) | (post >= 0))
+    if hit.size == 0:
+        return None
+    k = int(hit[0])
+    if pred[k] >= 0:
+        return k, "acceleration", int(pred[k])
+    return k, "state", int(post[k])
+
+
 def _nonfinite_message(bad, new_state, info, state, step0):
     """Where a chunk went non-finite: the step (counted from 0), its start time, the quantity
     and the particle where it appeared first (from the per-step ``StepInfo`` indices)."""
-    pred = np.asarray(info.nonfinite_prediction)
-    post = np.asarray(info.nonfinite_state)
-    dts = np.nan_to_num(np.asarray(info.dt, dtype=np.float64))
-    hit = np.flatnonzero((pred >= 0) | (post >= 0))
-    n_bad = int(np.sum(~_finite_rows(new_state)))
     quantity, first = bad
-    if hit.size == 0:  # not expected: the state went bad outside the steps' own outputs
+    origin = fault_origin(info.nonfinite_prediction, info.nonfinite_state)
+    if origin is None:  # not expected: the state went bad outside the steps' own outputs
         return (
             f"non-finite {quantity} at particle {first} after steps {step0}.. (t = "
             f"{float(state.time):.6g}); the last good state is in err.last_good_state."
         )
-    k = int(hit[0])
+    k, source, particle = origin
+    dts = np.nan_to_num(np.asarray(info.dt, dtype=np.float64))
     t_k = float(state.time) + float(dts[:k].sum())
     where = (
-        f"it appeared first in the effects' acceleration of particle {int(pred[k])} "
-        "(the prediction)"
-        if pred[k] >= 0
-        else f"it appeared first after the pressure solve, at particle {int(post[k])}"
+        f"it appeared first in the effects' acceleration of particle {particle} (the prediction)"
+        if source == "acceleration"
+        else f"it appeared first after the pressure solve, at particle {particle}"
     )
+    n_bad = int(np.sum(np.any(list(_nonfinite_rows(new_state).values()), axis=0)))
     return (
         f"non-finite {quantity} (at {n_bad} of {new_state.num_particles} particles by the end "
         f"of the chunk) in step {step0 + k} at t = {t_k:.6g}: {where}. The last good state "
         f"(t = {float(state.time):.6g}, step {step0}) is in err.last_good_state. Try a smaller "
         "cfl or dt_max, or check the effects' inputs."
     )
-
-
-def _finite_rows(state: State):
-    ok = np.ones(state.num_particles, bool)
-    for name in ("position", "velocity", "density", "pressure", "energy"):
-        arr = np.asarray(getattr(state, name))
-        fin = np.isfinite(arr)
-        ok &= fin if fin.ndim == 1 else fin.all(-1)
-    return ok
 
 
 def _simulate_traced(scene, t_end, params, dtype, scan_steps):

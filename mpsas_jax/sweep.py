@@ -20,7 +20,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from .rollout import neighbor_search
-from .simulate import SimulationError, check_cg, check_params, compiled_chunk
+from .simulate import SimulationError, check_cg, check_params, compiled_chunk, fault_origin
 from .state import FLUID, Params
 
 __all__ = ["sweep", "SweepResult", "stack_params"]
@@ -211,19 +211,19 @@ def sweep(
             bad = ~np.isfinite(arr.reshape(b, -1))
             if bad.any():
                 k = int(np.argwhere(bad.any(-1))[0][0])
-                pred = np.asarray(out.info.nonfinite_prediction)[k]
-                post = np.asarray(out.info.nonfinite_state)[k]
-                hit = np.flatnonzero((pred >= 0) | (post >= 0))
+                origin = fault_origin(
+                    np.asarray(out.info.nonfinite_prediction)[k],
+                    np.asarray(out.info.nonfinite_state)[k],
+                )
                 where = ""
-                if hit.size:
-                    j = int(hit[0])
+                if origin is not None:
+                    j, source, particle = origin
                     src = (
-                        "the effects' acceleration" if pred[j] >= 0 else "the state after the solve"
+                        "the effects' acceleration"
+                        if source == "acceleration"
+                        else "the state after the solve"
                     )
-                    where = (
-                        f", first in {src} of particle {int(pred[j] if pred[j] >= 0 else post[j])}"
-                        f" in the chunk's step {j}"
-                    )
+                    where = f", first in {src} of particle {particle} in the chunk's step {j}"
                 raise SimulationError(
                     f"sweep member {k}: non-finite {name} in the chunk from t = "
                     f"{float(np.asarray(state.time)[k]):.6g}{where}; params "
