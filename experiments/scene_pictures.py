@@ -52,7 +52,6 @@ def main():
         mps.plot.scatter(
             frame,
             "pressure",
-            scene=dam,
             ax=ax,
             size=2,
             vmin=0,
@@ -73,7 +72,7 @@ def main():
     ax.set(xlabel="x", ylabel="density", title="Sod shock tube, t = 0.2")
     ax.legend(fontsize=8)
     ax = fig.add_subplot(grid[1, 2:])
-    mps.plot.scatter(st, "density", scene=sod, ax=ax, size=3, title="the strip (density)")
+    mps.plot.scatter(st, "density", ax=ax, size=3, title="the strip (density)")
     err = mps.validation.shock_tube_errors(st, sod)
     info["shock_tube"] = dict(l1_density=err["l1_density"], steps=r.stats["steps"])
 
@@ -90,7 +89,7 @@ def main():
     ax.set(xlabel="pressure (Pa)", ylabel="height y (m)", title="hydrostatic tank, t = 0.1 s")
     ax.legend(fontsize=8)
     ax = fig.add_subplot(grid[2, 2:])
-    mps.plot.scatter(st, "pressure", scene=tank, ax=ax, size=3, title="tank (pressure)")
+    mps.plot.scatter(st, "pressure", ax=ax, size=3, title="tank (pressure)")
     info["hydrostatic"] = dict(
         bottom_pressure=mps.validation.bottom_pressure(st, tank),
         exact=rho * g * (depth - 0.5 * tank.config.l0),

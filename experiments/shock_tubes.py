@@ -247,7 +247,7 @@ def main():
     fig.tight_layout()
     fig.savefig(HERE / "shock_tubes.png", dpi=100)
     scene, st = states[100]
-    plot.profiles(st, scene.reference, scene=scene).savefig(HERE / "shock_tubes_sod.png", dpi=90)
+    plot.profiles(st, scene.reference).savefig(HERE / "shock_tubes_sod.png", dpi=90)
     print("wrote", HERE / "shock_tubes.json", HERE / "shock_tubes.png")
 
 

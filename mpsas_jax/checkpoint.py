@@ -17,12 +17,12 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
 from pathlib import Path
 
 import jax
 import numpy as np
 
+from .io import FORMAT_VERSION, atomic_savez, check_format
 from .state import State
 
 __all__ = ["save_checkpoint", "load_checkpoint", "fingerprint", "CHECKPOINT_NAME"]
@@ -57,13 +57,12 @@ def fingerprint(scene, params, dtype, t_end, chunk_steps) -> str:
 
 def save_checkpoint(path, *, state, nbrs, alloc_position, alloc_extra, stats, next_save, fp):
     """Write a checkpoint atomically to ``path`` (a ``.npz`` file)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     arrays = {f"state_{f}": np.asarray(getattr(state, f)) for f in _STATE_FIELDS}
     for k, leaf in enumerate(jax.tree_util.tree_leaves(nbrs)):
         arrays[f"nbrs_{k}"] = np.asarray(leaf)
     arrays["alloc_position"] = np.asarray(alloc_position)
     meta = {
+        "format_version": FORMAT_VERSION,
         "fingerprint": fp,
         "alloc_extra": int(alloc_extra),
         "next_save": next_save,
@@ -71,13 +70,7 @@ def save_checkpoint(path, *, state, nbrs, alloc_position, alloc_extra, stats, ne
         "num_nbr_leaves": len(jax.tree_util.tree_leaves(nbrs)),
     }
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), np.uint8)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as fh:
-        np.savez(fh, **arrays)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-    return path
+    return atomic_savez(path, arrays)
 
 
 def load_checkpoint(path, *, search, fp, dtype):
@@ -91,6 +84,7 @@ def load_checkpoint(path, *, search, fp, dtype):
         raise FileNotFoundError(f"no checkpoint at {path}; run with checkpoint_every first")
     with np.load(path) as z:
         meta = json.loads(bytes(z["meta"]).decode())
+        check_format(meta.get("format_version"), path)
         if meta["fingerprint"] != fp:
             raise ValueError(
                 f"checkpoint {path} was written by a different run (scene, config, params, "

@@ -1,6 +1,7 @@
 """Command line: ``mpsas list`` and ``mpsas run SCENE [--set NAME=VALUE ...] [--t-end T] [--out DIR]``.
 
-``run`` writes ``DIR/final.npz`` (position, velocity, density, pressure, energy, kind),
+``run`` writes ``DIR/final.npz`` (every field of the final state, positions in the scene's own
+coordinates; read it with :func:`mpsas_jax.io.load_state`),
 ``DIR/summary.json`` (scene, params, steps, wall time, errors against the reference where the
 scene has one) and PNG pictures. A bad scene, parameter or option exits with status 2 and a
 one-line message listing the valid names.
@@ -78,9 +79,7 @@ def _summary(scene, result, out: Path) -> dict:
         }
         summary["front"] = {"t": fe["times"].tolist(), "Z": fe["fronts"].tolist()}
     elif isinstance(ref, HydrostaticReference):
-        pb = val.bottom_pressure(st, scene)
-        # reference at the bottom particles' mean depth (they sit l0/2 above the floor)
-        exact = ref.rho * ref.g * (ref.depth - 0.5 * scene.config.l0)
+        pb, exact = val.bottom_pressure(st, scene), val.hydrostatic_bottom_pressure(st, scene)
         summary["errors"] = {
             "bottom_pressure": pb,
             "bottom_pressure_exact": exact,
@@ -104,7 +103,7 @@ def _pictures(scene, result, out: Path) -> list[str]:
     files = []
     ref = scene.reference
     if isinstance(ref, RiemannProblem):
-        fig = plot.profiles(result.state, ref, scene=scene)
+        fig = plot.profiles(result.state, ref)
         fig.savefig(out / "profiles.png", dpi=110)
         files.append("profiles.png")
     else:
@@ -117,7 +116,7 @@ def _pictures(scene, result, out: Path) -> list[str]:
             or 1.0
         )
         for ax, k in zip(axes[0], picks):
-            plot.scatter(frames[k], "pressure", scene=scene, ax=ax, vmin=0, vmax=vmax)
+            plot.scatter(frames[k], "pressure", ax=ax, vmin=0, vmax=vmax)
         fig.tight_layout()
         fig.savefig(out / "snapshots.png", dpi=100)
         files.append("snapshots.png")
@@ -163,7 +162,8 @@ def _run(args) -> int:
         f"t_end = {t_end:g}, effects: {', '.join(scene.config.effect_names)}",
         flush=True,
     )
-    from .simulate import SimulationError, save_state
+    from .io import save_state
+    from .simulate import SimulationError
 
     ckpt = dict(checkpoint_every=args.checkpoint_every, resume=args.resume)
     if args.checkpoint_every is not None or args.resume:
@@ -179,22 +179,13 @@ def _run(args) -> int:
         if args.resume:
             raise UsageError(str(e)) from e
         raise
-    st = result.state
-    np.savez(
-        out / "final.npz",
-        position=np.asarray(st.position),
-        velocity=np.asarray(st.velocity),
-        density=np.asarray(st.density),
-        pressure=np.asarray(st.pressure),
-        energy=np.asarray(st.energy),
-        kind=np.asarray(st.kind),
-    )
+    save_state(out / "final.npz", result.state)
     summary = _summary(scene, result, out)
     summary["pictures"] = _pictures(scene, result, out)
     if args.format == "vtu":
         from .io import write_vtu_series
 
-        summary["vtu"] = str(write_vtu_series(result.frames, out / "vtu", scene=scene))
+        summary["vtu"] = str(write_vtu_series(result.frames, out / "vtu"))
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
     s = result.stats
     print(

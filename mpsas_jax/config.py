@@ -31,6 +31,10 @@ class Config:
         (0 disables it); the step may then be shorter than the rollout planned.
       dt_max: upper bound on the step (scene units); ``dt`` a fixed step if ``fixed_dt``.
       fixed_dt: use ``dt_max`` for every step (the last one is shortened to hit ``t_end``).
+      freeze_dt: stop the derivative of the step size (CFL, force and diffusion limits, and
+        the split of the last steps). Off by default, so that ``jax.grad`` of an adaptive run
+        is the derivative of that run; on, it is the derivative of the scheme at the run's
+        step sizes held fixed (cheaper to reason about, not the run's derivative).
       viscous_number: ``dt <= viscous_number * l0^2 / nu`` when viscosity is on.
       cg_tol: relative residual at which CG stops (None: 1e-8 in float64, 1e-5 in float32).
       cg_maxiter: CG iteration cap; a solve that ends above ``cg_check * cg_tol`` is reported.
@@ -56,6 +60,7 @@ class Config:
     force_cfl: float = 0.25
     dt_max: float = 1e-3
     fixed_dt: bool = False
+    freeze_dt: bool = False
     viscous_number: float = 0.1
     cg_tol: float | None = None
     cg_maxiter: int = 2000

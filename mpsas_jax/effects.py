@@ -343,8 +343,7 @@ class Viscosity(Effect):
 
     def max_dt(self, config, state, params):
         """Explicit diffusion limit ``dt <= viscous_number l0^2 / nu``."""
-        nu = jnp.maximum(params.viscosity, jnp.finfo(state.position.dtype).tiny)
-        return config.viscous_number * config.l0**2 / nu
+        return ops.step_bound(config.viscous_number * config.l0**2, params.viscosity)
 
 
 def _pair_geometry(ctx):
@@ -512,8 +511,7 @@ class HeatConduction(Effect):
     def max_dt(self, config, state, params):
         rho = jnp.min(jnp.where(state.kind == FLUID, state.density, jnp.inf))
         chi = params.conductivity / (rho * params.heat_capacity)
-        tiny = jnp.finfo(state.position.dtype).tiny
-        return config.viscous_number * config.l0**2 / jnp.maximum(chi, tiny)
+        return ops.step_bound(config.viscous_number * config.l0**2, chi)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -619,9 +617,15 @@ class Walls(Effect):
         """Unit normal ``(N, d)`` of every particle's fixed surroundings, pointing away from the
         fixed neighbours (into the fluid, for a wall particle)."""
         fixed_j = ctx.pairs.gather(ctx.fixed.astype(ctx.w_n.dtype))
-        nw = -jnp.einsum("nk,nkd->nd", ctx.w_n * fixed_j, ctx.pairs.rij)
-        size = jnp.sqrt(jnp.sum(nw * nw, -1, keepdims=True))
-        return nw / jnp.where(size > 0, size, 1.0)
+        wf = ctx.w_n * fixed_j
+        nw = -jnp.einsum("nk,nkd->nd", wf, ctx.pairs.rij)
+        # a particle deep in a wall has fixed neighbours all round: its sum cancels to
+        # round-off, and the direction of that remainder is noise (it changed with the
+        # summation order between two compilations of the same step). Such a particle has no
+        # normal (0), so its row carries the hydrostatic head only.
+        scale = jnp.sum(wf * jnp.sqrt(ctx.pairs.r2), -1)
+        has_normal = ops.safe_norm(nw) > 1e-6 * scale
+        return jnp.where(has_normal[:, None], ops.unit(nw), 0.0)
 
     def wall_rows(self, ctx, coupling, kappa, p_star):
         """Right-hand side of the wall rows (``None``: the fluid's equation, ``neumann=False``)."""

@@ -27,14 +27,22 @@ __all__ = ["Domain", "NeighborSearch", "Pairs", "PerformanceWarning", "build_pai
 
 @dataclasses.dataclass(frozen=True)
 class Domain:
-    """Axis-aligned box ``[0, box)`` with per-axis periodicity (static, hashable).
+    """Axis-aligned box ``[lower, lower + box)`` with per-axis periodicity (static, hashable).
 
-    Positions must lie inside the box (jax-md's cell list assumes it; jax-md issues 168 and 322),
-    so scenes shift their walls and dummies to positive coordinates.
+    Positions everywhere (``State``, frames, files) are in the scene's own coordinates. jax-md's
+    cell list needs positions inside ``[0, box)`` (jax-md issues 168 and 322), so the neighbour
+    search alone works in the shifted frame :meth:`to_box`; differences of positions, and so
+    every operator, are the same in both frames.
+
+    Attributes:
+      box: ``(d,)`` side lengths.
+      periodic: ``(d,)`` bools, periodic axes.
+      lower: ``(d,)`` lower corner of the box in scene coordinates (default the origin).
     """
 
     box: tuple[float, ...]
     periodic: tuple[bool, ...]
+    lower: tuple[float, ...] = ()
 
     def __post_init__(self):
         if len(self.box) != len(self.periodic):
@@ -43,10 +51,22 @@ class Domain:
             )
         if any(not (b > 0) for b in self.box):
             raise ValueError(f"Domain.box entries must be > 0, got {self.box}")
+        lower = tuple(float(v) for v in self.lower) if self.lower else (0.0,) * len(self.box)
+        if len(lower) != len(self.box):
+            raise ValueError(
+                f"Domain.lower has {len(lower)} entries but box has {len(self.box)}"
+            )
+        object.__setattr__(self, "box", tuple(float(v) for v in self.box))
+        object.__setattr__(self, "periodic", tuple(bool(v) for v in self.periodic))
+        object.__setattr__(self, "lower", lower)
 
     @property
     def dim(self) -> int:
         return len(self.box)
+
+    @property
+    def upper(self) -> tuple[float, ...]:
+        return tuple(lo + b for lo, b in zip(self.lower, self.box))
 
     def displacement(self, ra, rb, **unused_kwargs):
         """``ra - rb`` with the minimum-image convention on the periodic axes."""
@@ -56,11 +76,23 @@ class Domain:
         wrapped = dr - box * jnp.round(dr / box)
         return jnp.where(per, wrapped, dr)
 
+    def to_box(self, x):
+        """Scene positions in the neighbour search's frame, ``x - lower`` (in ``[0, box)``)."""
+        return x - jnp.asarray(self.lower, x.dtype)
+
     def wrap(self, x):
         """Map positions back into the box along periodic axes."""
+        lo = jnp.asarray(self.lower, x.dtype)
         box = jnp.asarray(self.box, x.dtype)
         per = jnp.asarray(self.periodic)
-        return jnp.where(per, jnp.mod(x, box), x)
+        return jnp.where(per, lo + jnp.mod(x - lo, box), x)
+
+    def outside(self, x):
+        """``(N,)`` bool: the position lies outside the box on a non-periodic axis."""
+        lo = jnp.asarray(self.lower, x.dtype)
+        hi = lo + jnp.asarray(self.box, x.dtype)
+        closed = ~jnp.asarray(self.periodic)
+        return jnp.any(((x < lo) | (x >= hi)) & closed, axis=-1)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -104,7 +136,7 @@ class NeighborSearch:
                 PerformanceWarning,
                 stacklevel=3,
             )
-        nbrs = self._fn().allocate(pos, extra_capacity=int(extra_capacity))
+        nbrs = self._fn().allocate(self.domain.to_box(pos), extra_capacity=int(extra_capacity))
         # jax-md builds a new (but identical) cell-list closure at every allocation; it is a
         # static field, so a fresh object would change the pytree and force a recompilation of
         # an otherwise identical program. Reuse the first one built for this search.
@@ -134,7 +166,14 @@ class NeighborSearch:
 
     def update(self, position, nbrs):
         """Update inside ``jit``; check ``overflowed(nbrs)`` on the host afterwards."""
-        return self._fn().update(jax.lax.stop_gradient(position), nbrs)
+        return self._fn().update(self.domain.to_box(jax.lax.stop_gradient(position)), nbrs)
+
+    def moved2(self, position, nbrs):
+        """The largest squared distance a particle moved since the list was built."""
+        dx = jax.vmap(self.domain.displacement)(
+            self.domain.to_box(jax.lax.stop_gradient(position)), nbrs.reference_position
+        )
+        return jnp.max(jnp.sum(dx * dx, -1))
 
     @staticmethod
     def overflowed(nbrs) -> Any:
@@ -156,6 +195,10 @@ class PerformanceWarning(UserWarning):
     """A run will be correct but much slower or larger than it needs to be."""
 
 
+def _as_int32(idx):
+    return idx.astype(jnp.int32)
+
+
 def _neighbor_fn(domain, cutoff, skin, capacity_multiplier):
     key = (domain, cutoff, skin, capacity_multiplier)
     fn = _FN_CACHE.get(key)
@@ -170,6 +213,10 @@ def _neighbor_fn(domain, cutoff, skin, capacity_multiplier):
             dr_threshold=skin,
             capacity_multiplier=capacity_multiplier,
             format=partition.NeighborListFormat.Dense,
+            # jax-md's all-pairs candidates come from jnp.arange, int64 under x64, and its
+            # pruning scatters them into an int32 buffer (a FutureWarning now, an error in a
+            # later JAX): hand it int32 candidates
+            custom_mask_function=_as_int32,
         )
         _FN_CACHE[key] = fn
     return fn

@@ -27,6 +27,9 @@ from .kernel import weight
 from .neighbors import Pairs
 
 __all__ = [
+    "safe_norm",
+    "step_bound",
+    "unit",
     "pair_weights",
     "correction_matrix",
     "central_scales",
@@ -53,6 +56,29 @@ def pair_weights(pairs: Pairs, re, include=None):
 def _w_over_r2(pairs: Pairs, w):
     pos = w > 0
     return jnp.where(pos, w / jnp.where(pos, pairs.r2, 1.0), 0.0)
+
+
+def safe_norm(v, axis=-1, keepdims=False):
+    """``|v|`` along ``axis`` whose derivative is finite (0) at ``v = 0``: the square root's
+    derivative is infinite there, and a plain ``where`` would still multiply it by 0 (NaN)."""
+    s = jnp.sum(v * v, axis=axis, keepdims=keepdims)
+    pos = s > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, s, 1.0)), 0.0)
+
+
+def step_bound(num, den):
+    """``num / den`` where ``den > 0``, else ``inf``: a time-step limit (``cfl l0 / |u|``,
+    ``l0^2 / nu``...) that is differentiable everywhere. Dividing by ``max(den, tiny)``
+    instead would give a derivative of order ``1/tiny^2`` (inf) at ``den = 0``, and a 0
+    cotangent times inf is NaN."""
+    pos = den > 0
+    return jnp.where(pos, num / jnp.where(pos, den, 1.0), jnp.inf)
+
+
+def unit(v):
+    """``v / |v|`` along the last axis, 0 where ``v = 0`` (value and derivative finite)."""
+    n = safe_norm(v, keepdims=True)
+    return v / jnp.where(n > 0, n, 1.0)
 
 
 def number_density(w):

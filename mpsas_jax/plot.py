@@ -27,7 +27,6 @@ def scatter(
     frame,
     field="pressure",
     *,
-    scene=None,
     ax=None,
     show_walls=True,
     vmin=None,
@@ -37,15 +36,13 @@ def scatter(
 ):
     """Particles of a :class:`~mpsas_jax.Frame` (or State) coloured by ``field``.
 
-    Positions are shown in the scene's own coordinates when ``scene`` is given.
+    Positions are the scene's own coordinates (as every frame and state holds them).
     """
     import matplotlib.pyplot as plt
 
     if ax is None:
         _, ax = plt.subplots(figsize=(7, 4))
     pos = np.asarray(frame.position)
-    if scene is not None:
-        pos = scene.physical_position(pos)
     kind = np.asarray(frame.kind)
     vals = _field(frame, field)
     fluid = kind == 0
@@ -64,9 +61,7 @@ def scatter(
     return ax.figure
 
 
-def profiles(
-    state, problem, *, scene=None, t=None, fields=("density", "velocity", "pressure", "energy")
-):
+def profiles(state, problem, *, t=None, fields=("density", "velocity", "pressure", "energy")):
     """Shock-tube profiles against ``x`` with the exact Riemann solution overlaid."""
     import matplotlib.pyplot as plt
 
@@ -74,8 +69,6 @@ def profiles(
 
     t = float(np.asarray(state.time)) if t is None else t
     pos = np.asarray(state.position)
-    if scene is not None:
-        pos = scene.physical_position(pos)
     fluid = np.asarray(state.kind) == 0
     x = pos[fluid, 0]
     vals = {
@@ -125,7 +118,7 @@ def front_plot(times, fronts, reference, *, label="MPS-AS", ax=None, experiment=
     return ax.figure
 
 
-def animate(frames, path, *, field="pressure", scene=None, fps=10, vmin=None, vmax=None):
+def animate(frames, path, *, field="pressure", fps=10, vmin=None, vmax=None):
     """Write frames as a GIF (pillow) or MP4 (ffmpeg, when installed), chosen by ``path``."""
     import matplotlib.pyplot as plt
     from matplotlib import animation
@@ -139,7 +132,7 @@ def animate(frames, path, *, field="pressure", scene=None, fps=10, vmin=None, vm
 
     def draw(k):
         fig.clear()
-        scatter(frames[k], field, scene=scene, ax=fig.add_subplot(111), vmin=vmin, vmax=vmax)
+        scatter(frames[k], field, ax=fig.add_subplot(111), vmin=vmin, vmax=vmax)
 
     anim = animation.FuncAnimation(fig, draw, frames=len(frames))
     path = str(path)

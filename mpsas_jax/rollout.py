@@ -59,8 +59,6 @@ def make_chunk(config: Config, domain: Domain, steps: int, batched: bool = False
     """
     step = make_step(config, domain)
     search = neighbor_search(config, domain)
-    box = jnp.asarray(domain.box)
-    closed = ~jnp.asarray(domain.periodic)
     # a little below jax-md's own threshold (skin/2): the gate may open early, never late
     gate2 = (0.45 * search.skin) ** 2
 
@@ -96,8 +94,7 @@ def make_chunk(config: Config, domain: Domain, steps: int, batched: bool = False
         new = new.replace(time=jnp.where(last, t_end, new.time))
         state = jax.tree_util.tree_map(lambda a, b: jnp.where(running, a, b), new, state)
         state = state.replace(time=jnp.where(running, state.time, t_end))
-        out_x = (state.position < 0) | (state.position >= box)
-        escaped = escaped | jnp.any((state.kind == FLUID)[:, None] & out_x & closed)
+        escaped = escaped | jnp.any((state.kind == FLUID) & domain.outside(state.position))
         info = StepInfo(
             dt=jnp.where(running, info.dt, 0.0),
             cg_residual=jnp.where(running, info.cg_residual, 0.0),
@@ -108,11 +105,7 @@ def make_chunk(config: Config, domain: Domain, steps: int, batched: bool = False
         return state, overflow, escaped, info
 
     def update_batch(position, nbrs):
-        def moved2(x, ref):
-            dx = jax.vmap(domain.displacement)(x, ref)
-            return jnp.max(jnp.sum(dx * dx, -1))
-
-        need = jnp.max(jax.vmap(moved2)(position, nbrs.reference_position)) > gate2
+        need = jnp.max(jax.vmap(search.moved2)(position, nbrs)) > gate2
 
         # lax.map, not vmap: a vmapped cell-list build is several times slower on the CPU
         def rebuild(n):

@@ -26,6 +26,7 @@ import numpy as np
 
 from .checkpoint import CHECKPOINT_NAME, fingerprint, load_checkpoint, save_checkpoint
 from .differentiable import is_traced, plan, rollout
+from .io import save_state
 from .resources import check_memory
 from .rollout import make_chunk, neighbor_search
 from .state import FLUID, Params, State
@@ -199,21 +200,18 @@ def _check_overlaps(state, nbrs, domain, config):
         )
 
 
-def save_state(path, state: State) -> Path:
-    """Write a state's arrays to ``path`` (``.npz``), atomically (temporary file + rename)."""
-    import os
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as fh:
-        np.savez(
-            fh, **{f.name: np.asarray(getattr(state, f.name)) for f in dataclasses.fields(state)}
+def _check_inside(state, domain):
+    """Refuse initial particles outside the box (the neighbour search would miss pairs)."""
+    pos = np.asarray(state.position, np.float64)
+    lo, hi = np.asarray(domain.lower), np.asarray(domain.upper)
+    out = np.any((pos < lo) | (pos >= hi), axis=-1)
+    if out.any():
+        k = int(np.argmax(out))
+        raise ValueError(
+            f"particle {k} at {pos[k].tolist()} lies outside the domain [{domain.lower}, "
+            f"{domain.upper}); enlarge Domain.box or move Domain.lower (positions are in the "
+            "scene's own coordinates; periodic axes must be wrapped into the box too)"
         )
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-    return path
 
 
 def _default_dtype():
@@ -410,6 +408,7 @@ def simulate(
         )
         restored = counters
     else:
+        _check_inside(state, domain)
         nbrs = search.allocate(state.position)
         _check_overlaps(state, nbrs, domain, config)
     t_end_arr = jnp.asarray(t_end, dtype)
@@ -482,12 +481,11 @@ def simulate(
             if bool(out.escaped):
                 pos = np.asarray(new_state.position)
                 fluid = np.asarray(new_state.kind) == FLUID
-                box = np.asarray(domain.box)
-                closed = ~np.asarray(domain.periodic)
-                out_mask = (((pos < 0) | (pos >= box)) & closed).any(-1) & fluid
+                out_mask = np.asarray(domain.outside(jnp.asarray(pos))) & fluid
                 k = int(np.argmax(out_mask))
                 raise SimulationError(
-                    f"fluid particle {k} left the domain (box {domain.box}) at position "
+                    f"fluid particle {k} left the domain [{domain.lower}, {domain.upper}) at "
+                    "position "
                     f"{pos[k].tolist()} within steps {step0}..{step0 + taken} "
                     f"(t <= {float(new_state.time):.6g}); enlarge the tank/box or reduce dt.",
                     last_good_state=state,

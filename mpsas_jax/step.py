@@ -119,16 +119,16 @@ def stable_dt(config: Config, state: State, params: Params):
 
     ``c`` is the material's explicit signal speed (the full ``sqrt(gamma P/rho)`` for a gas, so
     that ``c dt/l0 <= cfl`` as recommended for shocks; 0 for a liquid, whose acoustics are
-    implicit). The result carries no gradient (a step size is a numerical choice).
+    implicit). The step size is part of the run: its derivative with respect to the state and
+    the params flows (a gradient of an adaptive run is the derivative of that run), unless
+    ``Config.freeze_dt`` stops it.
     """
     if config.fixed_dt:
         return jnp.asarray(config.dt_max, state.position.dtype)
-    st = jax.lax.stop_gradient(state)
-    pr = jax.lax.stop_gradient(params)
-    speed = jnp.sqrt(jnp.sum(st.velocity**2, -1)) + config.material.signal_speed(st, pr)
+    st, pr = (jax.lax.stop_gradient((state, params)) if config.freeze_dt else (state, params))
+    speed = ops.safe_norm(st.velocity) + config.material.signal_speed(st, pr)
     speed = jnp.max(jnp.where(st.kind == FLUID, speed, 0.0))
-    tiny = jnp.finfo(st.position.dtype).tiny
-    dt = jnp.minimum(config.cfl * config.l0 / jnp.maximum(speed, tiny), config.dt_max)
+    dt = jnp.minimum(ops.step_bound(config.cfl * config.l0, speed), config.dt_max)
     for e in config.effects:
         bound = e.max_dt(config, st, pr)
         if bound is not None:
@@ -211,10 +211,10 @@ def make_step(config: Config, domain: Domain):
             # (LeBlanc: P ratio 1e9, rho ratio 1e3) accelerates the light gas far faster than
             # its own sound speed says
             a_lim = a if ctx.pressure_force is None else a + ctx.pressure_force
-            a_max = jnp.max(jnp.where(ctx.moving, jnp.sqrt(jnp.sum(a_lim**2, -1)), 0.0))
-            a_max = jax.lax.stop_gradient(a_max)
-            tiny = jnp.finfo(a_max.dtype).tiny
-            dt = jnp.minimum(dt, config.force_cfl * jnp.sqrt(l0 / jnp.maximum(a_max, tiny)))
+            a_max = jnp.max(jnp.where(ctx.moving, ops.safe_norm(a_lim), 0.0))
+            if config.freeze_dt:
+                a_max = jax.lax.stop_gradient(a_max)
+            dt = jnp.minimum(dt, config.force_cfl * jnp.sqrt(ops.step_bound(l0, a_max)))
             ctx.dt = dt
         u_star = jnp.where(ctx.moving[:, None], state.velocity + dt * a, state.velocity)
         ctx.u_star = u_star

@@ -22,6 +22,7 @@ __all__ = [
     "dam_break_front",
     "front_deviation",
     "bottom_pressure",
+    "hydrostatic_bottom_pressure",
     "surface_flags",
 ]
 
@@ -40,7 +41,7 @@ def shock_tube_errors(state, scene, t=None) -> dict:
     """L1 errors (mean over fluid particles) and wave diagnostics of a shock-tube state."""
     prob = scene.reference
     t = float(np.asarray(state.time)) if t is None else float(t)
-    x_all = scene.physical_position(state.position)[:, 0]
+    x_all = np.asarray(state.position)[:, 0]
     lo, hi = prob.x_range
     # inflow gas still upstream of the tube is not part of the problem's domain
     fluid = (np.asarray(state.kind) == FLUID) & (x_all >= lo) & (x_all <= hi)
@@ -59,7 +60,7 @@ def shock_tube_errors(state, scene, t=None) -> dict:
     if "contact" in waves:
         # the contact: the particle boundary between the two initial sides (exact in a
         # Lagrangian method), taken as the mean of the last left and first right particle
-        x0_all = scene.physical_position(scene.state.position)[:, 0]
+        x0_all = np.asarray(scene.state.position)[:, 0]
         left_side = (x0_all < prob.x0)[fluid]
         if left_side.any() and (~left_side).any():
             xc = 0.5 * (np.max(x[left_side]) + np.min(x[~left_side]))
@@ -107,7 +108,7 @@ def dam_break_front(state_or_frame, scene, min_neighbours: int = 0) -> float:
     of the surge measures. Reported beside the default, never instead of it.
     """
     fluid = np.asarray(state_or_frame.kind) == FLUID
-    x = scene.physical_position(state_or_frame.position)[fluid]
+    x = np.asarray(state_or_frame.position)[fluid]
     l0 = scene.config.l0
     if min_neighbours > 0:
         # neighbour counts on a cell grid (no O(N^2) memory)
@@ -184,12 +185,25 @@ def front_deviation(times, fronts, reference) -> dict:
     }
 
 
-def bottom_pressure(state_or_frame, scene, layer: float = 1.0) -> float:
-    """Mean pressure of fluid particles within ``layer * l0`` of the bottom."""
+def _bottom(state_or_frame, scene, layer):
     fluid = np.asarray(state_or_frame.kind) == FLUID
-    y = scene.physical_position(state_or_frame.position)[:, 1]
-    sel = fluid & (y < layer * scene.config.l0)
+    y = np.asarray(state_or_frame.position)[:, 1]
+    return fluid & (y < layer * scene.config.l0), y
+
+
+def bottom_pressure(state_or_frame, scene, layer: float = 1.0) -> float:
+    """Mean pressure of fluid particles within ``layer * l0`` of the floor (``y = 0``)."""
+    sel, _ = _bottom(state_or_frame, scene, layer)
     return float(np.asarray(state_or_frame.pressure)[sel].mean())
+
+
+def hydrostatic_bottom_pressure(state_or_frame, scene, layer: float = 1.0) -> float:
+    """``rho g (H - y_b)``: the hydrostatic pressure at ``y_b``, the mean height of the
+    particles :func:`bottom_pressure` averages (``H`` the water depth, the top row plus half a
+    row spacing above the floor: ``scene.reference.depth``)."""
+    sel, y = _bottom(state_or_frame, scene, layer)
+    ref = scene.reference
+    return float(ref.rho * ref.g * (ref.depth - y[sel].mean()))
 
 
 def surface_flags(state_or_frame, scene) -> np.ndarray:

@@ -16,7 +16,8 @@ __all__ = ["Scene", "make_state", "tank_lattice", "strip_lattice", "check_flag"]
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Scene:
-    """A ready-to-run problem.
+    """A ready-to-run problem. Every position (``state``, and what a run returns) is in the
+    scene's own coordinates; ``domain`` spans ``[domain.lower, domain.upper)`` in them.
 
     Attributes:
       name: scene name (as listed by :func:`mpsas_jax.scenes.available`).
@@ -27,8 +28,6 @@ class Scene:
       t_end: conventional end time (used when ``simulate`` is given none, and by the CLI).
       reference: scene-specific reference data (a ``RiemannProblem``, a dam-break or
         hydrostatic description) used by validation, plots and ``summary.json``.
-      origin: ``(d,)`` position of the scene's physical origin inside the box (the box is
-        shifted so that every particle has positive coordinates).
       options: the builder's arguments, for records.
     """
 
@@ -39,7 +38,6 @@ class Scene:
     state: State
     t_end: float
     reference: Any = None
-    origin: tuple = ()
     options: dict = dataclasses.field(default_factory=dict)
 
     def replace(self, **changes) -> Scene:
@@ -67,8 +65,12 @@ class Scene:
         return int(np.sum(np.asarray(self.state.kind) == FLUID))
 
     def physical_position(self, position):
-        """Positions in the scene's own coordinates (undo the shift into the box)."""
-        return np.asarray(position) - np.asarray(self.origin)
+        """Removed: every position a user sees is in the scene's own coordinates."""
+        raise AttributeError(
+            "Scene.physical_position is gone: State, Frame, final.npz and checkpoints hold "
+            "positions in the scene's own coordinates, so use them as they are (the neighbour "
+            "search's shifted box is internal; Scene.domain.lower is its corner)"
+        )
 
 
 def make_state(position, velocity, density, pressure, energy, mass, kind, alpha=1.0) -> State:

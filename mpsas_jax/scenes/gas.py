@@ -112,13 +112,12 @@ def shock_tube(
     travel_l = max(-prob.left[1] * prob.t_end, 0.0)
     travel_r = max(prob.right[1] * prob.t_end, 0.0)
     margin = 2.0 * dx
-    origin = (margin + travel_l - (x_min - (wall_layers + ext_l) * dx), 0.0)
-    pos = pos + np.asarray(origin)
+    lower = (x_min - (wall_layers + ext_l) * dx - margin - travel_l, 0.0)
     box = (
         (n_gas + 2 * wall_layers) * dx + 2 * margin + travel_l + travel_r,
         rows * dy,
     )
-    domain = Domain(box=box, periodic=(False, True))
+    domain = Domain(box=box, periodic=(False, True), lower=lower)
 
     params = Params(gravity=(0.0, 0.0), gamma=float(gamma)).astype(np.float64)
     state = make_state(pos, vel, rho, p, energy, mass, kind)
@@ -130,7 +129,6 @@ def shock_tube(
         state=state,
         t_end=prob.t_end,
         reference=prob,
-        origin=origin,
         options=dict(
             left=list(map(float, left)),
             right=list(map(float, right)),

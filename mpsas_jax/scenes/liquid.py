@@ -101,11 +101,10 @@ def _tank_scene(name, *, tank, fluid, dx, hexagonal, config, params, t_end, refe
     width, height = tank
     layers = WALL_LAYERS + DUMMY_LAYERS
     margin = 2.0 * l0
-    origin = (layers * l0 + margin, layers * l0 + margin)
-    pos = pos + np.asarray(origin)
+    lower = (-(layers * l0 + margin), -(layers * l0 + margin))
     # open sky above the tank (SKY times as tall as the tank) so a splash stays inside the box
     box = (width + 2 * (layers * l0 + margin), (1 + SKY) * height + layers * l0 + 2 * margin)
-    domain = Domain(box=box, periodic=(False, False))
+    domain = Domain(box=box, periodic=(False, False), lower=lower)
     n = len(pos)
     rho0 = float(params.rest_density)
     state = make_state(
@@ -125,7 +124,6 @@ def _tank_scene(name, *, tank, fluid, dx, hexagonal, config, params, t_end, refe
         state=state,
         t_end=t_end,
         reference=reference,
-        origin=origin,
         options=options,
     )
 
