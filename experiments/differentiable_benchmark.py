@@ -58,7 +58,7 @@ def l1(scene, state):
     lo, hi = scene.reference.x_range
     x_ref = np.linspace(lo, hi, 4001)
     rho_ref = jnp.asarray(sample(scene.reference, x_ref, scene.t_end)[0])
-    x = state.position[:, 0] - scene.origin[0]
+    x = state.position[:, 0]
     inside = (state.kind == m.FLUID) & (x >= lo) & (x <= hi)
     err = jnp.abs(state.density - jnp.interp(x, jnp.asarray(x_ref), rho_ref))
     return jnp.sum(jnp.where(inside, err, 0.0)) / jnp.sum(inside)

@@ -57,15 +57,16 @@ def _select(state, keep):
 def periodic(scene):
     """The scene's water and bottom wall, periodic across (no side walls)."""
     st = scene.state
-    x = np.asarray(st.position) - np.asarray(scene.origin)
+    x = np.asarray(st.position)
     width = scene.reference.width
     keep = (x[:, 0] > 0) & (x[:, 0] < width)
     new = _select(st, keep)
-    pos = np.asarray(new.position) - np.asarray(scene.origin)
-    pos[:, 1] += scene.origin[1]
-    new = new.replace(position=jnp.asarray(pos))
-    domain = m.Domain(box=(width, scene.domain.box[1]), periodic=(True, False))
-    return dataclasses.replace(scene, state=new, domain=domain, origin=(0.0, scene.origin[1]))
+    domain = m.Domain(
+        box=(width, scene.domain.box[1]),
+        periodic=(True, False),
+        lower=(0.0, scene.domain.lower[1]),
+    )
+    return dataclasses.replace(scene, state=new, domain=domain)
 
 
 def history(scene, t_end=1.0, segment=0.1):
@@ -108,7 +109,7 @@ def damped_relaxation(scene, rounds=3, steps=1500, damping=0.9):
     dt = stable_dt(scene.config, state, scene.params)
     fluid = np.asarray(state.kind) == m.FLUID
     l0 = scene.config.l0
-    rows0 = np.round((np.asarray(state.position)[:, 1] - scene.origin[1]) / l0 - 0.5).astype(int)
+    rows0 = np.round(np.asarray(state.position)[:, 1] / l0 - 0.5).astype(int)
 
     def body(s, idx):
         new, _ = step(s, idx, scene.params, dt)

@@ -49,7 +49,7 @@ def dam_break(resolution):
         return {"resolution": resolution, "error": str(e)}
     wall = time.perf_counter() - t0
     fe = dam_break_front_errors(r.frames, scene)
-    xs = [scene.physical_position(f.position)[np.asarray(f.kind) == m.FLUID] for f in r.frames]
+    xs = [np.asarray(f.position)[np.asarray(f.kind) == m.FLUID] for f in r.frames]
     return {
         "resolution": resolution,
         "particles": scene.num_particles,

@@ -39,7 +39,7 @@ HERE = Path(__file__).resolve().parent
 
 def _past_walls(scene, frame, width, dx):
     fluid = np.asarray(frame.kind) == m.FLUID
-    x = scene.physical_position(frame.position)[fluid]
+    x = np.asarray(frame.position)[fluid]
     return float(max(-x[:, 0].min(), x[:, 0].max() - width, -x[:, 1].min()) / dx)
 
 
@@ -58,7 +58,7 @@ def hydrostatic(t_end=10.0):
     ) / np.sqrt(ref.g * ref.depth)
     dx = ref.depth / scene.options["resolution"] / (np.sqrt(3.0) / 2.0)
     past = max(_past_walls(scene, f, ref.width, dx) for f in r.frames)
-    y0 = scene.physical_position(scene.state.position)[:, 1]
+    y0 = np.asarray(scene.state.position)[:, 1]
     fluid0 = np.asarray(scene.state.kind) == m.FLUID
     hydro = 1.0 - y0[fluid0 & (y0 < scene.config.l0)].mean() / ref.depth
     edges = np.arange(0.0, t_end + 1e-9, 0.5)
@@ -100,7 +100,7 @@ def dam_break(t_end=10.0):
     rows, xs = [], []
     for f in r.frames:
         fluid = np.asarray(f.kind) == m.FLUID
-        x = scene.physical_position(f.position)[fluid]
+        x = np.asarray(f.position)[fluid]
         T = float(f.time / tau)
         rows.append(
             {

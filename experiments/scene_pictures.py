@@ -64,7 +64,7 @@ def main():
     r = mps.simulate(sod, 0.2)
     st = r.state
     fluid = np.asarray(st.kind) == 0
-    x = sod.physical_position(np.asarray(st.position))[fluid, 0]
+    x = np.asarray(st.position)[fluid, 0]
     ax = fig.add_subplot(grid[1, :2])
     xe = np.linspace(0, 1, 800)
     ax.plot(xe, sample(sod.reference, xe, 0.2)[0], "k-", lw=1, label="exact")
@@ -80,7 +80,7 @@ def main():
     r = mps.simulate(tank, 0.1)
     st = r.state
     fluid = np.asarray(st.kind) == 0
-    y = tank.physical_position(np.asarray(st.position))[fluid, 1]
+    y = np.asarray(st.position)[fluid, 1]
     depth, rho = tank.reference.depth, tank.reference.rho
     ax = fig.add_subplot(grid[2, :2])
     ax.plot(np.asarray(st.pressure)[fluid], y, ".", ms=2, label="MPS-AS")

@@ -136,7 +136,7 @@ def hard_cases(names, resolution=50):
             cg_residual_max=result.stats["cg_residual_max"],
             l1_density=err["l1_density"],
         )
-        x = scene.physical_position(st.position)[f, 0]
+        x = np.asarray(st.position)[f, 0]
         p = np.asarray(st.pressure)[f]
         p_star, _ = prob.star()
         for side in ("right_shock", "left_shock"):

@@ -62,7 +62,7 @@ def l1_loss(scene):
 
     def loss(params):
         st = m.simulate(scene, t_end, params=params).state
-        x = st.position[:, 0] - scene.origin[0]
+        x = st.position[:, 0]
         inside = (st.kind == m.FLUID) & (x >= lo) & (x <= hi)
         err = jnp.abs(st.density - jnp.interp(x, jnp.asarray(x_ref), rho_ref))
         return jnp.sum(jnp.where(inside, err, 0.0)) / jnp.sum(inside)
@@ -178,7 +178,7 @@ def main():
     ax[2].plot(xs, sample(prob, xs, prob.t_end)[0], "k-", lw=1, label="exact")
     for r, lab in ((rb, "defaults"), (ra, "tuned")):
         fl = np.asarray(r.state.kind) == m.FLUID
-        x = np.asarray(r.state.position)[fl, 0] - r.scene.origin[0]
+        x = np.asarray(r.state.position)[fl, 0]
         ax[2].plot(x, np.asarray(r.state.density)[fl], ".", ms=2, label=lab)
     ax[2].set_xlim(*prob.x_range)
     ax[2].set_title(f"held out: {name}, 100 particles, t = {prob.t_end}")

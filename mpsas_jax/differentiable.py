@@ -10,13 +10,17 @@ parameters (inside ``jax.grad``, ``jax.vmap`` or ``jax.jit``) it calls :func:`ro
    runs one ``lax.scan`` of a fixed number of steps (``jax.checkpoint`` on every step, so
    reverse-mode memory grows only by one carried state per step). Steps after ``t_end`` leave
    the state unchanged, so a margin on the step count costs only idle steps;
-3. the result is never silently wrong: if the list overflowed, a fluid particle escaped, or the
-   scan ended before ``t_end``, every float of the returned state is NaN (and ``ok`` is False).
+3. the result is never silently wrong: if the list overflowed, a fluid particle escaped, a
+   pressure solve did not converge, or the scan ended before ``t_end``, every float of the
+   returned state is NaN (and ``ok`` is False); an adjoint solve of the backward pass that does
+   not converge makes the gradient NaN.
 
-Gradients are those of the discrete scheme at frozen step sizes: ``dt`` carries no gradient
-(:func:`mpsas_jax.step.stable_dt`), the pressure solve is differentiated implicitly through CG's
-adjoint (``lax.custom_linear_solve`` inside ``jax.scipy.sparse.linalg.cg``), and no gradient
-flows through the neighbour list.
+Gradients are the derivative of the run: the step size is differentiated through its formula
+(CFL, force and diffusion limits, and the split of the last steps that lands on ``t_end``) at
+the step count the plan fixed (:func:`mpsas_jax.step.stable_dt`; ``Config.freeze_dt`` stops
+it), the pressure solve is differentiated implicitly through CG's adjoint
+(``lax.custom_linear_solve``), and no gradient flows through the neighbour list (its indices
+are piecewise constant in the positions).
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ import jax.numpy as jnp
 
 from .rollout import make_chunk, neighbor_search
 
-__all__ = ["Plan", "plan", "rollout", "is_traced"]
+__all__ = ["Plan", "plan", "rollout", "is_traced", "cg_converged"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -114,10 +118,20 @@ def rollout(scene, params, t_end: float, *, steps: int, capacity: int, dtype=Non
         have = int(nbrs.idx.shape[-1])
         if capacity > have:
             nbrs = search.allocate(state.position, extra_capacity=capacity - have)
-    chunk = make_chunk(config, domain, int(steps))
+    chunk = make_chunk(config, domain, int(steps), traced=True)
     t_end_arr = jnp.asarray(t_end, dtype)
     final, _, out = chunk(state, nbrs, params, t_end_arr)
     eps = 8 * jnp.finfo(dtype).eps * max(abs(float(t_end)), 1.0)
     reached = jnp.abs(final.time - t_end_arr) <= eps
-    ok = ~out.overflow & ~out.escaped & reached
+    ok = ~out.overflow & ~out.escaped & reached & cg_converged(out.info, config, dtype)
     return _poison(final, ok), ok
+
+
+def cg_converged(info, config, dtype):
+    """Whether every pressure solve of a chunk's steps converged by the host driver's rule:
+    residual at most ``cg_check * cg_tol``, and at most ``cg_tol`` where it stopped at
+    ``cg_maxiter`` (a NaN residual fails)."""
+    tol = config.tolerance(dtype)
+    res, its = info.cg_residual, info.cg_iterations
+    ok = (res <= config.cg_check * tol) & ((its < config.cg_maxiter) | (res <= tol))
+    return jnp.all(ok)

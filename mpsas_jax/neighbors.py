@@ -53,9 +53,7 @@ class Domain:
             raise ValueError(f"Domain.box entries must be > 0, got {self.box}")
         lower = tuple(float(v) for v in self.lower) if self.lower else (0.0,) * len(self.box)
         if len(lower) != len(self.box):
-            raise ValueError(
-                f"Domain.lower has {len(lower)} entries but box has {len(self.box)}"
-            )
+            raise ValueError(f"Domain.lower has {len(lower)} entries but box has {len(self.box)}")
         object.__setattr__(self, "box", tuple(float(v) for v in self.box))
         object.__setattr__(self, "periodic", tuple(bool(v) for v in self.periodic))
         object.__setattr__(self, "lower", lower)

@@ -90,7 +90,7 @@ def _pcg_loop(matvec, b, *, tol, atol, maxiter, precond):
     return x, k
 
 
-def pcg(matvec, b, x0, *, tol: float, atol: float, maxiter: int, precond):
+def pcg(matvec, b, x0, *, tol: float, atol: float, maxiter: int, precond, check=None):
     """Solve the symmetric positive-definite system ``matvec(x) = b`` by preconditioned CG.
 
     Stops when ``|b - A x| <= max(tol |b|, atol)``. Returns ``(x, iterations)``.
@@ -101,6 +101,12 @@ def pcg(matvec, b, x0, *, tol: float, atol: float, maxiter: int, precond):
     the tangent and adjoint solves that differentiation adds also start from 0, not from the
     primal warm start, which is no guess at all for them. ``x0`` and the preconditioner carry
     no derivative. ``iterations`` is an integer diagnostic (of the primal solve).
+
+    With ``check`` (a factor, as ``Config.cg_check``) every solve, the primal one and the
+    tangent and adjoint ones that differentiation adds, returns NaN if its residual ends above
+    ``check`` times its stopping threshold, or above the threshold itself when it stopped at
+    ``maxiter``: a traced run then never returns a value, or a gradient, from an unconverged
+    solve.
     """
     x0 = jax.lax.stop_gradient(x0)
     r0 = b - matvec(x0)
@@ -109,24 +115,31 @@ def pcg(matvec, b, x0, *, tol: float, atol: float, maxiter: int, precond):
     bn, rn = jax.lax.stop_gradient((jnp.linalg.norm(b), jnp.linalg.norm(r0)))
     rel = tol * bn / jnp.where(rn > 0, rn, 1.0)
 
-    def run(mv, rhs):
-        return _pcg_loop(mv, rhs, tol=rel, atol=atol, maxiter=maxiter, precond=precond)
+    def loop(tol_):
+        def run(mv, rhs):
+            x, k = _pcg_loop(mv, rhs, tol=tol_, atol=atol, maxiter=maxiter, precond=precond)
+            if check is not None:
+                r = rhs - mv(x)
+                rr, stop = jnp.vdot(r, r), jnp.maximum(tol_**2 * jnp.vdot(rhs, rhs), atol**2)
+                ok = (rr <= check**2 * stop) & ((k < maxiter) | (rr <= stop))
+                x = x * jnp.where(ok, 1.0, jnp.nan).astype(x.dtype)
+            return x, k
 
-    def run_t(mv, rhs):
-        return _pcg_loop(mv, rhs, tol=tol, atol=atol, maxiter=maxiter, precond=precond)
+        return run
 
     d, iterations = jax.lax.custom_linear_solve(
-        matvec, r0, solve=run, transpose_solve=run_t, symmetric=True, has_aux=True
+        matvec, r0, solve=loop(rel), transpose_solve=loop(tol), symmetric=True, has_aux=True
     )
     return x0 + d, iterations
 
 
-def solve(system: PressureSystem, x0, *, tol: float, maxiter: int):
+def solve(system: PressureSystem, x0, *, tol: float, maxiter: int, check=None):
     """Jacobi-preconditioned CG from the warm start ``x0``.
 
     Returns ``(x, residual, iterations)`` with ``residual = |b - A x| / |b|`` (0 when
     ``b = 0``). The derivative of ``x`` is an implicit (adjoint) CG solve, accurate only when
-    both solves converge.
+    both solves converge; with ``check`` (see :func:`pcg`) an unconverged solve, forward or
+    adjoint, gives NaN instead.
     """
     inv_diag = 1.0 / system.diagonal()
     x0 = x0 * system.active
@@ -140,6 +153,7 @@ def solve(system: PressureSystem, x0, *, tol: float, maxiter: int):
         atol=float(np.finfo(system.rhs.dtype).tiny ** 0.25),
         maxiter=maxiter,
         precond=lambda r: inv_diag * r,
+        check=check,
     )
     # a diagnostic only: computed on stopped values, so that no tangent of |r| (undefined at
     # r = 0) is ever formed

@@ -47,8 +47,13 @@ def neighbor_search(config: Config, domain: Domain) -> NeighborSearch:
     )
 
 
-def make_chunk(config: Config, domain: Domain, steps: int, batched: bool = False):
+def make_chunk(
+    config: Config, domain: Domain, steps: int, batched: bool = False, traced: bool = False
+):
     """``chunk(state, nbrs, params, t_end) -> (state, nbrs, ChunkOut)``, pure and jittable.
+
+    ``traced``: the chunk of the pure rollout (:func:`mpsas_jax.differentiable.rollout`), whose
+    pressure solves give NaN when they do not converge (:func:`mpsas_jax.step.make_step`).
 
     With ``batched=True`` every argument but ``t_end`` carries a leading batch axis (a sweep).
     The step is ``vmap``-ed, but the neighbour-list update is not: under ``vmap`` jax-md's
@@ -57,7 +62,7 @@ def make_chunk(config: Config, domain: Domain, steps: int, batched: bool = False
     (``lax.map``, each by its own test) in steps where some member has moved far enough to need
     it, so every member follows exactly the path of its own single run.
     """
-    step = make_step(config, domain)
+    step = make_step(config, domain, traced=traced)
     search = neighbor_search(config, domain)
     # a little below jax-md's own threshold (skin/2): the gate may open early, never late
     gate2 = (0.45 * search.skin) ** 2

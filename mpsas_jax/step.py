@@ -125,7 +125,7 @@ def stable_dt(config: Config, state: State, params: Params):
     """
     if config.fixed_dt:
         return jnp.asarray(config.dt_max, state.position.dtype)
-    st, pr = (jax.lax.stop_gradient((state, params)) if config.freeze_dt else (state, params))
+    st, pr = jax.lax.stop_gradient((state, params)) if config.freeze_dt else (state, params)
     speed = ops.safe_norm(st.velocity) + config.material.signal_speed(st, pr)
     speed = jnp.max(jnp.where(st.kind == FLUID, speed, 0.0))
     dt = jnp.minimum(ops.step_bound(config.cfl * config.l0, speed), config.dt_max)
@@ -144,11 +144,14 @@ def _sum(terms, like):
     return out
 
 
-def make_step(config: Config, domain: Domain):
+def make_step(config: Config, domain: Domain, traced: bool = False):
     """Build ``step(state, idx, params, dt) -> (state, StepInfo)`` for this configuration.
 
     ``idx`` is the ``(N, K)`` Dense neighbour index from :mod:`mpsas_jax.neighbors`. The step is
-    a pure function of arrays, safe under ``jit``, ``vmap`` and ``grad``.
+    a pure function of arrays, safe under ``jit``, ``vmap`` and ``grad``. With ``traced=True``
+    (the pure rollout behind traced params) a pressure solve that does not converge, forward or
+    in the tangent and adjoint solves of differentiation, gives NaN (see
+    :func:`mpsas_jax.pressure.pcg`); the host driver instead checks the residuals itself.
     """
     material = config.material
     effects = config.effects
@@ -249,7 +252,11 @@ def make_step(config: Config, domain: Domain):
                 j=pairs.j, coupling=coupling, kappa=kappa, active=active, rhs=rhs * active
             )
             p_new, residual, iterations = solve(
-                system, ctx.p, tol=config.tolerance(rhs.dtype), maxiter=config.cg_maxiter
+                system,
+                ctx.p,
+                tol=config.tolerance(rhs.dtype),
+                maxiter=config.cg_maxiter,
+                check=config.cg_check if traced else None,
             )
 
         # Correction and advection. Fixed particles keep their (prescribed) velocity.

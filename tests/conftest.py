@@ -1,8 +1,18 @@
+import os
+
 import jax
 import numpy as np
 import pytest
+from hypothesis import settings
 
 jax.config.update("jax_enable_x64", True)
+
+# Property tests are derandomized by default, so every run (CI's included) draws the same
+# examples and a failure is repeatable; HYPOTHESIS_PROFILE=explore draws new ones. Failing
+# examples found while exploring are pinned with @example in the tests.
+settings.register_profile("repeatable", derandomize=True, database=None, print_blob=True)
+settings.register_profile("explore", derandomize=False, print_blob=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 
 @pytest.fixture(params=["float64", "float32"])

@@ -95,7 +95,7 @@ def test_failed_run_saves_its_last_good_state(tmp_path):
     vel = np.asarray(st.velocity).copy()
     fluid = np.flatnonzero(np.asarray(st.kind) == m.FLUID)
     k = int(fluid[0])
-    pos[k, 0] = bad.domain.box[0] - 1e-6
+    pos[k, 0] = bad.domain.upper[0] - 1e-6
     vel[k, 0] = 10.0
     bad = bad.replace(state=st.replace(position=pos, velocity=vel))
     with pytest.raises(m.SimulationError, match="left the domain") as err:
@@ -164,3 +164,74 @@ def test_a_save_interval_below_the_step_records_every_chunk():
     times = [f.time for f in r.frames]
     assert times[0] == 0.0 and times[-1] == pytest.approx(0.02)
     assert np.all(np.diff(times) > 0)
+
+
+def test_resume_with_another_scene_dtype_or_chunk_length_is_refused(tmp_path):
+    sc = _scene()
+    m.simulate(sc, 0.05, checkpoint_every=0.02, checkpoint_dir=tmp_path, max_steps=4)
+    other = m.scenes.shock_tube(resolution=26)
+    other = other.replace(config=other.config.replace(chunk_steps=4))
+    for kwargs in (
+        dict(scene=other),
+        dict(dtype="float32"),
+        dict(chunk_steps=5),
+    ):
+        scene = kwargs.pop("scene", sc)
+        with pytest.raises(ValueError, match="different run"):
+            m.simulate(scene, 0.05, checkpoint_dir=tmp_path, resume=True, **kwargs)
+
+
+def test_files_of_another_format_are_refused(tmp_path):
+    """Files without ``format_version`` were written with positions in the neighbour search's
+    shifted box: reading them as scene coordinates would put every particle in the wrong
+    place, so they are refused with the reason."""
+    import json
+
+    from mpsas_jax.io import load_state, save_state
+
+    sc = _scene()
+    m.simulate(sc, 0.05, checkpoint_every=0.02, checkpoint_dir=tmp_path, max_steps=4)
+    path = tmp_path / ck.CHECKPOINT_NAME
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads(bytes(arrays["meta"]).decode())
+    del meta["format_version"]
+    arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), np.uint8)
+    np.savez(path, **arrays)
+    with pytest.raises(ValueError, match="no format_version.*older mpsas_jax"):
+        m.simulate(sc, 0.05, checkpoint_dir=tmp_path, resume=True)
+    state_file = save_state(tmp_path / "final.npz", sc.state)
+    assert np.array_equal(load_state(state_file).position, np.asarray(sc.state.position))
+    with np.load(state_file) as z:
+        old = {k: z[k] for k in z.files if k != "format_version"}
+    np.savez(tmp_path / "old.npz", **old)
+    with pytest.raises(ValueError, match="no format_version"):
+        load_state(tmp_path / "old.npz")
+
+
+def _interrupt_and_resume(sc, t_end, tmp_path, interrupt_at, every):
+    full = m.simulate(sc, t_end)
+    part = m.simulate(
+        sc, t_end, checkpoint_every=every, checkpoint_dir=tmp_path, max_steps=interrupt_at
+    )
+    assert float(part.state.time) < t_end
+    resumed = m.simulate(sc, t_end, checkpoint_every=every, checkpoint_dir=tmp_path, resume=True)
+    _assert_identical(resumed.state, full.state)
+    return full, part, resumed
+
+
+def test_resume_after_a_neighbour_reallocation_is_bit_identical(tmp_path):
+    """Colliding flows overflow a list with no spare capacity; the checkpoint written after
+    the reallocation restores the grown list (its recipe), and the resumed run equals the
+    uninterrupted one bit for bit."""
+    sc = m.scenes.shock_tube(left=(1.0, 1.0, 1.0), right=(1.0, -1.0, 1.0), resolution=25)
+    sc = sc.replace(config=sc.config.replace(capacity_multiplier=1.0, chunk_steps=5))
+    full, part, resumed = _interrupt_and_resume(sc, 0.06, tmp_path, 30, 0.01)
+    assert part.stats["reallocations"] >= 1 and full.stats["reallocations"] >= 1
+    assert resumed.stats["neighbor_capacity"] == full.stats["neighbor_capacity"]
+
+
+def test_resume_of_a_liquid_run_is_bit_identical(tmp_path):
+    sc = m.scenes.dam_break(resolution=6)
+    sc = sc.replace(config=sc.config.replace(chunk_steps=5))
+    _interrupt_and_resume(sc, 0.05, tmp_path, 15, 0.01)

@@ -1,3 +1,4 @@
+import dataclasses
 import json
 import subprocess
 import sys
@@ -68,7 +69,7 @@ def test_run_writes_outputs(tmp_path):
     )
     assert rc == 0
     data = np.load(out / "final.npz")
-    assert set(data.files) == {"position", "velocity", "density", "pressure", "energy", "kind"}
+    assert set(data.files) == {f.name for f in dataclasses.fields(m.State)} | {"format_version"}
     summary = json.loads((out / "summary.json").read_text())
     assert summary["scene"] == "shock_tube"
     assert summary["params"]["av_alpha"] == pytest.approx(0.8)
@@ -133,3 +134,96 @@ def test_progress_bar_shows_cg_iterations(capsys):
     m.simulate(scene, 0.01, progress=True, chunk_steps=4)
     err = capsys.readouterr().err
     assert "cg_it=" in err and "steps_per_s=" in err
+
+
+def test_the_main_job_runs(tmp_path):
+    """The README's main job, ``mpsas run dam_break``, at its defaults to a small end time:
+    it writes the final state in the scene's own coordinates (the water inside its tank), the
+    summary with the front and the pictures."""
+    from mpsas_jax.io import load_state
+
+    out = tmp_path / "db"
+    assert main(["run", "dam_break", "--t-end", "0.01", "--out", str(out), "--frames", "2"]) == 0
+    st = load_state(out / "final.npz")
+    fluid = np.asarray(st.kind) == m.FLUID
+    ref = m.scenes.dam_break().reference
+    x = np.asarray(st.position)[fluid]
+    assert x[:, 0].min() > 0 and x[:, 0].max() < ref.a * 1.01 and x[:, 1].min() > 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["stats"]["steps"] > 0 and "front_deviation" in summary["errors"]
+    for name in ("snapshots.png", "front.png"):
+        assert (out / name).stat().st_size > 1000
+
+
+def test_final_npz_gives_the_sod_error_directly(tmp_path):
+    """``mpsas run shock_tube``'s final.npz fed straight into the exact solution (no shift,
+    no package helper) gives the documented L1(rho) of the default Sod run (0.0112)."""
+    from mpsas_jax.io import load_state
+    from mpsas_jax.riemann import RiemannProblem, sample
+
+    out = tmp_path / "sod"
+    assert main(["run", "shock_tube", "--out", str(out), "--frames", "1"]) == 0
+    st = load_state(out / "final.npz")
+    x = np.asarray(st.position)[:, 0]
+    fluid = (np.asarray(st.kind) == m.FLUID) & (x >= 0) & (x <= 1)
+    rho_exact = sample(
+        RiemannProblem(left=(1.0, 0.0, 1.0), right=(0.125, 0.0, 0.1)), x[fluid], 0.2
+    )[0]
+    l1 = float(np.mean(np.abs(np.asarray(st.density)[fluid] - rho_exact)))
+    print(f"L1(rho) from final.npz {l1:.5f}")
+    # measured 0.011225; 3% above it catches a slip well below the 20% the net is for
+    assert l1 <= 0.0116
+    assert json.loads((out / "summary.json").read_text())["errors"]["l1_density"] == pytest.approx(
+        l1
+    )
+
+
+def test_checkpoint_and_resume_from_the_command_line(tmp_path):
+    """``--checkpoint-every`` writes OUT/checkpoint/checkpoint.npz; a run interrupted there (by
+    the Python API, the same scene and arguments) and finished with ``--resume`` writes the
+    final state of the uninterrupted command, bit for bit."""
+    from mpsas_jax.io import load_state
+
+    args = ["run", "shock_tube", "--set", "resolution=25", "--t-end", "0.05", "--frames", "1"]
+    full = tmp_path / "full"
+    assert main(args + ["--out", str(full), "--checkpoint-every", "0.02"]) == 0
+    assert (full / "checkpoint" / "checkpoint.npz").is_file()
+    part = tmp_path / "part"
+    scene = m.scenes.shock_tube(resolution=25)
+    m.simulate(scene, 0.05, checkpoint_every=0.02, checkpoint_dir=part / "checkpoint", max_steps=20)
+    assert main(args + ["--out", str(part), "--checkpoint-every", "0.02", "--resume"]) == 0
+    a, b = load_state(full / "final.npz"), load_state(part / "final.npz")
+    for f in ("position", "velocity", "density", "pressure", "energy"):
+        assert np.array_equal(getattr(a, f), getattr(b, f)), f
+    # resuming where there is no checkpoint is a usage error
+    assert main(args + ["--out", str(tmp_path / "none"), "--resume"]) == 2
+
+
+def test_float32_from_the_command_line(tmp_path):
+    out = tmp_path / "f32"
+    args = ["run", "shock_tube", "--set", "resolution=25", "--t-end", "0.01", "--frames", "1"]
+    assert main(args + ["--out", str(out), "--float32"]) == 0
+    data = np.load(out / "final.npz")
+    assert data["position"].dtype == np.float32 and data["density"].dtype == np.float32
+    assert json.loads((out / "summary.json").read_text())["stats"]["dtype"] == "float32"
+
+
+def test_a_failed_run_exits_1_and_saves_its_last_good_state(tmp_path, monkeypatch, capsys):
+    """A run that fails (here its pressure solve, capped at 2 CG iterations, does not converge)
+    exits with status 1, says why in one line and leaves OUT/last_good.npz."""
+    import mpsas_jax.simulate as sim
+    from mpsas_jax.io import load_state
+
+    real = sim.simulate
+
+    def capped(scene, *a, **kw):
+        return real(scene.replace(config=scene.config.replace(cg_maxiter=2)), *a, **kw)
+
+    monkeypatch.setattr(sim, "simulate", capped)
+    out = tmp_path / "bad"
+    rc = main(["run", "hydrostatic", "--set", "resolution=6", "--t-end", "0.01", "--out", str(out)])
+    assert rc == 1
+    err = capsys.readouterr().err
+    assert "simulation failed" in err and "CG did not converge" in err
+    good = load_state(out / "last_good.npz")
+    assert float(good.time) == 0.0 and np.all(np.isfinite(good.position))

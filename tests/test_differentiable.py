@@ -1,5 +1,11 @@
 """Gradients through whole runs (jax.grad of simulate) against central finite differences, and
-vmap/jit of simulate (the pure rollout behind traced parameters)."""
+vmap/jit of simulate (the pure rollout behind traced parameters).
+
+The finite differences run as one batched :func:`mpsas_jax.sweep` (every member equals its
+one-by-one run to round-off, ``tests/test_sweep.py``). Each check compares AD with central
+differences at two steps ``h`` and ``h/2``: where the two agree with each other, the difference
+quotient has converged, and AD must agree with both.
+"""
 
 import dataclasses
 
@@ -9,65 +15,146 @@ import numpy as np
 import pytest
 
 import mpsas_jax as m
+from mpsas_jax import differentiable
+from mpsas_jax.pressure import pcg
 from mpsas_jax.riemann import sample
 
 
-def _short_sod():
-    # Fixed steps and no force limit: the step sizes are then the same for every parameter value,
-    # so finite differences see exactly the scheme that autodiff differentiates (dt carries no
-    # gradient by design). A tight CG keeps solver noise far below the finite-difference step.
-    sc = m.scenes.shock_tube(resolution=25)
-    cfg = sc.config.replace(fixed_dt=True, dt_max=0.002, force_cfl=0.0, cg_tol=1e-13)
-    return dataclasses.replace(sc, config=cfg)
-
-
-def _density_loss(scene, t_end):
+def _density_error(scene, t_end):
+    """``L(state)``: mean squared density error against the exact Riemann solution (works on
+    one state or a batch of them)."""
     x_ref = np.linspace(*scene.reference.x_range, 2001)
     rho_ref = jnp.asarray(sample(scene.reference, x_ref, t_end)[0])
 
-    def loss(params):
-        r = m.simulate(scene, t_end, params=params)
-        st = r.state
-        fluid = st.kind == m.FLUID
-        x = st.position[:, 0] - scene.origin[0]
-        err = (st.density - jnp.interp(x, jnp.asarray(x_ref), rho_ref)) ** 2
-        return jnp.sum(jnp.where(fluid, err, 0.0)) / jnp.sum(fluid)
+    def err(state):
+        fluid = state.kind == m.FLUID
+        e = (state.density - jnp.interp(state.position[..., 0], jnp.asarray(x_ref), rho_ref)) ** 2
+        return jnp.sum(jnp.where(fluid, e, 0.0), -1) / jnp.sum(fluid, -1)
 
-    return loss
+    return err
 
 
-def test_gradient_matches_central_differences_for_alpha_and_beta():
-    sc = _short_sod()
-    t_end = 0.03  # 15 steps: the shock and the switch are active
-    loss = _density_loss(sc, t_end)
-    p0 = sc.params
+def _central_differences(scene, t_end, base, names, rel, measure):
+    """Central differences of ``measure(state)`` for each named parameter at steps
+    ``rel * value`` and ``rel/2 * value``, from one batched sweep. Returns
+    ``{name: (fd_h, fd_h/2)}``."""
+    members, steps = [], {}
+    for name in names:
+        v = _value(base, name)
+        for frac in (rel, rel / 2):
+            h = frac * abs(v)
+            steps[(name, frac)] = h
+            for sgn in (+1, -1):
+                members.append(_with(base, name, v + sgn * h))
+    out = m.sweep(scene, t_end, members)
+    vals = np.asarray(measure(out.state))
+    fd, k = {}, 0
+    for name in names:
+        pair = []
+        for frac in (rel, rel / 2):
+            pair.append((vals[k] - vals[k + 1]) / (2 * steps[(name, frac)]))
+            k += 2
+        fd[name] = tuple(pair)
+    return fd
 
-    def f(a, b):
-        return loss(p0.replace(av_alpha=a, av_beta=b))
 
-    ga, gb = jax.grad(f, argnums=(0, 1))(1.0, 2.0)
-    h = 1e-4
-    fa = (f(1.0 + h, 2.0) - f(1.0 - h, 2.0)) / (2 * h)
-    fb = (f(1.0, 2.0 + h) - f(1.0, 2.0 - h)) / (2 * h)
-    print(f"d/d alpha: AD {float(ga):.10e} FD {float(fa):.10e}")
-    print(f"d/d beta:  AD {float(gb):.10e} FD {float(fb):.10e}")
-    assert abs(float(fa)) > 1e-8 and abs(float(fb)) > 1e-8  # the loss does depend on them
-    assert abs(float(ga - fa)) <= 1e-4 * abs(float(fa))
-    assert abs(float(gb - fb)) <= 1e-4 * abs(float(fb))
+def _value(params, name):
+    """The parameter's value (``gravity``: ``g``, the magnitude of its vertical component)."""
+    if name == "gravity":
+        return -float(np.asarray(params.gravity)[-1])
+    return float(getattr(params, name))
 
 
-def test_gradient_of_every_param_the_gas_uses_is_finite():
-    # t = 0.05, not shorter: every particle's switch starts at alpha_i = 1, above the default
-    # alpha_max = 0.90, and is clipped to alpha_max until it has decayed below it, so over a
-    # short run the loss does not depend on alpha_min at all (at t = 0.02 its gradient is
-    # exactly 0, correctly for the scheme; at t = 0.05 it is not)
-    sc = _short_sod()
-    loss = _density_loss(sc, 0.05)
-    g = jax.grad(loss)(sc.params.astype(np.float64))
-    for name in ("gamma", "av_alpha", "av_beta", "av_alpha_min", "av_decay", "av_conductivity"):
-        v = float(getattr(g, name))
-        assert np.isfinite(v), name
-        assert v != 0.0, f"the loss should depend on {name}"
+def _with(params, name, v):
+    """``params`` with ``name`` set to ``v`` (``gravity``: its last, vertical component)."""
+    if name == "gravity":
+        g = jnp.asarray(params.gravity)
+        return params.replace(gravity=g.at[-1].set(-v))
+    return params.replace(**{name: v})
+
+
+def _check(ad, fd, bound, label):
+    for name, (fd_h, fd_h2) in fd.items():
+        g = float(ad[name])
+        print(f"{label} d/d{name}: AD {g:.10e} FD(h) {fd_h:.10e} FD(h/2) {fd_h2:.10e}")
+        assert abs(fd_h) > 0, name  # the measure does depend on it
+        for f in (fd_h, fd_h2):
+            assert abs(g - f) <= bound * abs(f), (name, g, f)
+
+
+def test_adaptive_gas_gradient_is_the_derivative_of_the_run():
+    """Default Sod (100 particles along the tube, adaptive steps: CFL, force limit and the
+    split of the last steps) to t = 0.03: jax.grad of the density error with respect to
+    alpha, beta and gamma (which enters the Helmholtz operator) agrees with central
+    differences at h = 1e-4 and 5e-5 relative. Measured relative differences: alpha 1e-8 and
+    3e-7, beta 6e-8 and 6e-8, gamma 2.7e-5 (at h, where the difference quotient itself has not
+    quite converged: at h/2 it is 6e-8); held to 4e-5. With the step size frozen, as before,
+    alpha was 8% off and gamma 4.4%. The CG tolerance is tight so that solver noise stays far
+    below the differences."""
+    sc = m.scenes.shock_tube()
+    sc = dataclasses.replace(sc, config=sc.config.replace(cg_tol=1e-13))
+    t_end = 0.03
+    err = _density_error(sc, t_end)
+    names = ("av_alpha", "av_beta", "gamma")
+
+    def loss(vals):
+        p = sc.params
+        for name, v in zip(names, vals):
+            p = _with(p, name, v)
+        return err(m.simulate(sc, t_end, params=p).state)
+
+    v0 = tuple(_value(sc.params, n) for n in names)
+    ad = dict(zip(names, jax.grad(loss)(v0)))
+    fd = _central_differences(sc, t_end, sc.params, names, 1e-4, err)
+    _check(ad, fd, 4e-5, "Sod")
+
+
+@pytest.fixture(scope="module")
+def liquid_gradients():
+    """A short dam break (resolution 10, t = 0.05 s, 44 steps: free-surface rows, Neumann
+    wall rows, collisions, the CG adjoint) and a small resting tank (t = 0.02 s)."""
+    out = {}
+    for label, sc, t_end in (
+        ("dam break", m.scenes.dam_break(resolution=10), 0.05),
+        ("tank", m.scenes.hydrostatic(resolution=8, width=0.1, depth=0.1), 0.02),
+    ):
+        sc = dataclasses.replace(sc, config=sc.config.replace(cg_tol=1e-12))
+        names = ("gravity", "viscosity", "sound_speed")
+
+        def measure(state):
+            fluid = state.kind == m.FLUID
+            q = state.position[..., 0] + state.position[..., 1] + 1e-4 * state.pressure
+            return jnp.sum(jnp.where(fluid, q, 0.0), -1) / jnp.sum(fluid, -1)
+
+        def loss(vals, sc=sc, t_end=t_end, measure=measure, names=names):
+            p = sc.params
+            for name, v in zip(names, vals):
+                p = _with(p, name, v)
+            return measure(m.simulate(sc, t_end, params=p).state)
+
+        v0 = tuple(_value(sc.params, n) for n in names)
+        grads = jax.grad(loss)(v0)
+        out[label] = (
+            dict(zip(names, grads)),
+            _central_differences(sc, t_end, sc.params, names, 1e-4, measure),
+        )
+    return out
+
+
+@pytest.mark.parametrize("label", ["dam break", "tank"])
+def test_liquid_gradients_match_central_differences(liquid_gradients, label):
+    """Gravity, viscosity and sound speed of the liquid, through positions and pressure: AD
+    agrees with central differences at h = 1e-4 and 5e-5 relative. Measured relative
+    differences: dam break gravity 1e-6 and 1.1e-5, viscosity 2.1e-5 and 4.1e-5, sound speed
+    1e-8 and 1.3e-7; tank 1e-10, 2.5e-5 and 1.5e-5, 1e-7; held to 6e-5 (1.5x the worst).
+    Larger steps straddle the discrete events of the liquid (a free-surface flag, a
+    collision): at h = 1e-3 relative the dam break's gravity difference is 9% off. Every one
+    of these gradients was NaN before (the wall normal's norm at zero had an infinite
+    derivative)."""
+    ad, fd = liquid_gradients[label]
+    for name, g in ad.items():
+        assert np.isfinite(float(g)), name
+    _check(ad, fd, 6e-5, label)
 
 
 def test_vmap_and_jit_of_simulate_equal_host_runs():
@@ -101,7 +188,93 @@ def test_traced_run_that_cannot_finish_is_nan_not_wrong():
     assert np.isnan(float(g))  # gradients through a failed run are NaN too, never 0
 
 
-@pytest.mark.slow
+def _rollout(scene, params, t_end, capacity=0, steps=None):
+    """The pure rollout as a traced run sees it (jit over params), with the plan's steps of the
+    clean scene and ``capacity`` slots (0: the allocation's own)."""
+    steps = steps or differentiable.plan(m.scenes.shock_tube(resolution=25), t_end, "float64").steps
+
+    def run(a):
+        return differentiable.rollout(
+            scene, params.replace(av_alpha=a), t_end, steps=steps, capacity=capacity
+        )
+
+    return jax.jit(run)(jnp.asarray(float(params.av_alpha)))
+
+
+def test_traced_run_with_an_overflowed_list_is_nan():
+    """Colliding flows compress the gas past a list allocated with no spare capacity: the
+    host driver reallocates (tests/test_neighbors.py); the traced run cannot, so it is NaN."""
+    sc = m.scenes.shock_tube(left=(1.0, 1.0, 1.0), right=(1.0, -1.0, 1.0), resolution=25)
+    tight = sc.replace(config=sc.config.replace(capacity_multiplier=1.0))
+    state, ok = _rollout(tight, tight.params, 0.06, steps=60)
+    assert not bool(ok) and bool(jnp.all(jnp.isnan(state.density)))
+    ample = sc.replace(config=sc.config.replace(capacity_multiplier=3.0))
+    state, ok = _rollout(ample, ample.params, 0.06, steps=60)  # the same run with room: fine
+    assert bool(ok) and bool(jnp.all(jnp.isfinite(state.density)))
+
+
+def test_traced_run_that_loses_a_particle_is_nan():
+    sc = m.scenes.shock_tube(resolution=25)
+    pos, vel = np.array(sc.state.position), np.array(sc.state.velocity)
+    k = int(np.flatnonzero(np.asarray(sc.state.kind) == m.FLUID)[0])
+    pos[k, 0], vel[k, 0] = sc.domain.upper[0] - 1e-6, 10.0  # at the edge, moving out
+    bad = sc.replace(state=sc.state.replace(position=pos, velocity=vel))
+    state, ok = _rollout(bad, bad.params, 0.01)
+    assert not bool(ok) and bool(jnp.all(jnp.isnan(state.position)))
+
+
+def test_traced_run_with_an_unconverged_solve_is_nan():
+    """The tank's pressure solve needs tens of CG iterations; capped at 2 it ends far above
+    cg_check * cg_tol: the host driver raises (tests/test_pressure.py), the traced run is NaN,
+    and so is its gradient."""
+    sc = m.scenes.hydrostatic(resolution=8, depth=0.1, width=0.1)
+    bad = sc.replace(config=sc.config.replace(cg_maxiter=2))
+    steps = differentiable.plan(sc, 0.01, "float64").steps
+
+    def run(g, scene):
+        p = _with(scene.params, "gravity", g)
+        return differentiable.rollout(scene, p, 0.01, steps=steps, capacity=0)
+
+    state, ok = jax.jit(lambda g: run(g, bad))(9.81)
+    assert not bool(ok) and bool(jnp.all(jnp.isnan(state.pressure)))
+    state, ok = jax.jit(lambda g: run(g, sc))(9.81)
+    assert bool(ok) and bool(jnp.all(jnp.isfinite(state.pressure)))
+    grad = jax.grad(lambda g: jnp.sum(run(g, bad)[0].pressure))(9.81)
+    assert np.isnan(float(grad))
+
+
+def test_an_unconverged_adjoint_solve_makes_the_gradient_nan():
+    """A warm start that is already the solution: the forward solve needs no iteration, so it
+    converges even with one iteration allowed, while the adjoint solve of the backward pass
+    starts from 0 and cannot converge in one. With ``check`` (a traced run) the gradient is
+    NaN; without it, it is finite and wrong."""
+    rng = np.random.default_rng(0)
+    q = rng.normal(size=(8, 8))
+    a0 = q @ q.T + np.eye(8)
+    b0, w = rng.normal(size=8), rng.normal(size=8)
+    x_exact = np.linalg.solve(a0, b0)
+
+    def f(theta, check):
+        a = jnp.asarray(a0) * theta
+        x, _ = pcg(
+            lambda v: a @ v,
+            jnp.asarray(b0),
+            jnp.asarray(x_exact),
+            tol=1e-10,
+            atol=0.0,
+            maxiter=1,
+            precond=lambda r: r,
+            check=check,
+        )
+        return jnp.dot(jnp.asarray(w), x)
+
+    assert np.isfinite(float(f(1.0, 10.0)))  # the forward solve converged
+    exact = -float(w @ x_exact)  # d/dtheta w . A(theta)^-1 b at theta = 1, A = theta a0
+    unchecked = float(jax.grad(f)(1.0, None))
+    assert np.isfinite(unchecked) and abs(unchecked - exact) > 1e-3 * abs(exact)
+    assert np.isnan(float(jax.grad(f)(1.0, 10.0)))
+
+
 def _theil_sen(x, y):
     """Median of the pairwise slopes (Theil 1950, Sen 1968): a line fit that ignores a few
     outlying points."""
@@ -109,58 +282,39 @@ def _theil_sen(x, y):
     return float(np.median(s))
 
 
+@pytest.mark.slow
 def test_gradient_over_a_full_default_sod_run_is_finite_and_informative():
-    """Default Sod (100 particles along the tube) to t = 0.2, 200 steps: back-propagating through
-    the whole run neither blows up nor vanishes. The gradient of the density error agrees within
-    5% for alpha and beta with the slope of the loss itself, fitted (Theil-Sen) to 9 runs at
-    alpha = 1 +- 0.04 (and beta = 2 +- 0.04).
-
-    The steps are fixed here (dt = 0.2/200, close to the adaptive run's 194 steps) because a
-    gradient is taken at frozen step sizes: with adaptive steps the finite difference also sees
-    dt move with alpha (README, limits).
+    """Default Sod (100 particles along the tube) to t = 0.2, 200 fixed steps: back-propagating
+    through the whole run neither blows up nor vanishes. The gradient of the density error
+    with respect to alpha and beta agrees with the slope of the loss itself, fitted
+    (Theil-Sen) to 9 runs at alpha = 1 +- 0.04 (and beta = 2 +- 0.04), run as one batched
+    sweep. Measured: alpha AD -9.753e-6 against the fit -9.669e-6 (0.9%), beta 0.5%; held to
+    1.5%.
 
     Why a robust fit and not central differences: over 200 steps the loss has small jumps
-    (measured: at alpha = 0.98 it sits 3.0e-7 below the line through its neighbours, on a loss
-    of 6.0e-4 that changes by 8e-7 over the whole +-0.04; and central differences at h = 1e-3,
-    1e-4, 1e-5 give -6.4e-6, +1.4e-6 and +9.7e-4 with the CG run at a fixed iteration count, so
-    the jumps are not CG's stopping test). A difference that straddles one measures the jump:
-    the median of differences at h = 0.01, 0.02, 0.04 that this test used before gave
-    -8.85e-6 (-2.9e-7 at h = 0.02) against AD -9.75e-6 after a change of summation order, where
-    it had given -9.73e-6 before it; the fit gave -9.67e-6 (alpha) and -4.57e-6 (beta, AD
-    -4.59e-6). The short run above checks the gradient to 1e-4; this one, that it survives a
-    whole run.
+    (discrete events of the scheme: at alpha = 0.98 it sits 3.0e-7 below the line through its
+    neighbours, on a loss of 6.0e-4 that changes by 8e-7 over the whole +-0.04), so a single
+    difference that straddles one measures the jump, not the slope. The steps are fixed so
+    that the 9 runs take the same number of steps (an adaptive run's count moves with alpha).
     """
     sc = m.scenes.shock_tube()
     cfg = sc.config.replace(fixed_dt=True, dt_max=0.2 / 200, force_cfl=0.0, cg_tol=1e-12)
     sc = dataclasses.replace(sc, config=cfg)
-    loss = _density_loss(sc, 0.2)
-    # at Monaghan's alpha = 1, beta = 2 and the switch constants 0.1, 0.2 (the defaults before
-    # the tuned ones), where the figures above were measured
+    err = _density_error(sc, 0.2)
+    # at Monaghan's alpha = 1, beta = 2 and the switch constants 0.1, 0.2, where the figures
+    # above were measured
     p0 = sc.params.replace(av_alpha_min=0.1, av_decay=0.2)
 
-    def f(a, b):
-        return float(loss(p0.replace(av_alpha=a, av_beta=b)))
+    def loss(a, b):
+        return err(m.simulate(sc, 0.2, params=p0.replace(av_alpha=a, av_beta=b)).state)
 
-    ga, gb = (
-        float(g)
-        for g in jax.grad(lambda a, b: loss(p0.replace(av_alpha=a, av_beta=b)), argnums=(0, 1))(
-            1.0, 2.0
-        )
-    )
+    ga, gb = (float(g) for g in jax.grad(loss, argnums=(0, 1))(1.0, 2.0))
     d = np.linspace(-0.04, 0.04, 9)
-    center = f(1.0, 2.0)
-    la = [center if x == 0 else f(1.0 + x, 2.0) for x in d]
-    lb = [center if x == 0 else f(1.0, 2.0 + x) for x in d]
-    fa, fb = _theil_sen(d, la), _theil_sen(d, lb)
+    members = [p0.replace(av_alpha=1.0 + x, av_beta=2.0) for x in d]
+    members += [p0.replace(av_alpha=1.0, av_beta=2.0 + x) for x in d]
+    vals = np.asarray(err(m.sweep(sc, 0.2, members).state))
+    fa, fb = _theil_sen(d, vals[:9]), _theil_sen(d, vals[9:])
     print(f"full Sod: dL/dalpha AD {ga:.5e} fit {fa:.5e}; dL/dbeta AD {gb:.5e} fit {fb:.5e}")
     assert np.isfinite(ga) and np.isfinite(gb)
-    assert abs(ga - fa) <= 0.05 * abs(fa)
-    assert abs(gb - fb) <= 0.05 * abs(fb)
-
-
-@pytest.mark.slow
-def test_gradient_through_an_adaptive_default_sod_run_is_finite():
-    sc = m.scenes.shock_tube()
-    loss = _density_loss(sc, 0.2)
-    g = jax.grad(lambda a: loss(sc.params.replace(av_alpha=a)))(1.0)
-    assert np.isfinite(float(g)) and float(g) != 0.0
+    assert abs(ga - fa) <= 0.015 * abs(fa)
+    assert abs(gb - fb) <= 0.015 * abs(fb)

@@ -16,7 +16,7 @@ def test_connected_front_ignores_a_droplet_and_matches_brute_force():
     film = np.stack([20 * l0 + np.arange(1, 8) * l0, np.full(7, 0.5 * l0)], -1)  # 1-particle film
     drop = np.array([[40 * l0, 3 * l0]])  # an isolated droplet far ahead
     x = np.concatenate([body, film, drop])
-    frame = types.SimpleNamespace(position=x + np.asarray(sc.origin), kind=np.zeros(len(x), int))
+    frame = types.SimpleNamespace(position=x, kind=np.zeros(len(x), int))
     off = sc.reference.front_offset  # dx/4 on the default hexagonal lattice
     assert np.isclose(off, 0.25 * sc.reference.a / 10)
     assert np.isclose(dam_break_front(frame, sc), 40 * l0 + off)  # METHOD.md: the droplet counts

@@ -16,30 +16,47 @@ import numpy as np
 import pytest
 
 import mpsas_jax as m
-from mpsas_jax.validation import bottom_pressure, dam_break_front_errors, surface_flags
+from mpsas_jax.validation import (
+    bottom_pressure,
+    dam_break_front_errors,
+    hydrostatic_bottom_pressure,
+    surface_flags,
+)
 
 
 @pytest.fixture(scope="module")
 def tank_run():
     scene = m.scenes.hydrostatic()
-    return scene, m.simulate(scene, 1.0, save_every=0.05)
+    # a frame after every step (652 of them): the bottom pressure is checked at every step
+    return scene, m.simulate(scene, 1.0, save_every=1e-9, chunk_steps=1)
 
 
 def test_hydrostatic_tank_stays_at_rest(tank_run):
+    """The default tank for 1 s, every step: the bottom row's pressure against the hydrostatic
+    ``rho g (H - y_b)`` at that row's own height, its step-to-step scatter, and the largest
+    speed of any particle at any step."""
     scene, r = tank_run
     ref = scene.reference
     rgh = ref.rho * ref.g * ref.depth
     fluid = np.asarray(r.state.kind) == m.FLUID
-    times = np.array([f.time for f in r.frames])
+    t = np.array([f.time for f in r.frames])
+    late = t >= 0.1  # the pressure is 0 before the first solve, then settles within ~20 steps
     pb = np.array([bottom_pressure(f, scene) for f in r.frames])
+    exact = np.array([hydrostatic_bottom_pressure(f, scene) for f in r.frames])
+    rel = pb[late] / exact[late] - 1.0
     speed = max(np.sqrt(np.sum(np.asarray(f.velocity)[fluid] ** 2, -1)).max() for f in r.frames)
+    speed /= np.sqrt(ref.g * ref.depth)
+    std = pb[t >= 0.5].std() / rgh
     print(
-        f"\nhydrostatic: P_bottom(1 s) = {pb[-1] / rgh:.4f} rho g H, std over the last half "
-        f"{pb[times >= 0.5].std() / rgh:.4f}, max|u|/sqrt(gH) = {speed / np.sqrt(ref.g * ref.depth):.4f}"
+        f"\nhydrostatic, {len(t) - 1} steps: P_bottom / rho g (H - y_b) - 1 over [0.1, 1] s: mean "
+        f"{rel.mean():+.4f}, worst {np.abs(rel).max():.4f}; std over [0.5, 1] s {std:.4f} rho g H; "
+        f"max|u|/sqrt(gH) = {speed:.4f}"
     )
-    assert abs(pb[-1] / rgh - 1) <= 0.05
-    assert pb[times >= 0.5].std() <= 0.05 * rgh
-    assert speed < 0.05 * np.sqrt(ref.g * ref.depth)
+    assert len(t) > 600
+    assert abs(rel.mean()) <= 0.05
+    assert np.abs(rel).max() <= 0.05
+    assert std <= 0.05
+    assert speed < 0.05
     assert r.stats["cg_residual_max"] <= scene.config.cg_check * scene.config.tolerance(np.float64)
 
 
@@ -47,7 +64,7 @@ def test_hydrostatic_tank_has_no_interior_surface_particles(tank_run):
     scene, r = tank_run
     flags = surface_flags(r.state, scene)
     fluid = np.asarray(r.state.kind) == m.FLUID
-    y = scene.physical_position(r.state.position)[:, 1]
+    y = np.asarray(r.state.position)[:, 1]
     surface_y = y[fluid].max()
     interior = fluid & (y < surface_y - 3 * scene.config.l0)
     assert interior.sum() > 0.6 * fluid.sum()
@@ -90,7 +107,7 @@ def test_hydrostatic_tank_ten_seconds_without_drift(long_tank_run):
     start, late = pb[(t > 0.0) & (t <= 0.5)].mean(), pb[t >= 5.0].mean()
     slope = np.polyfit(t[t > 0], pb[t > 0], 1)[0]
     blocks = [pb[(t >= 5.0 + 0.5 * k) & (t < 5.5 + 0.5 * k)].mean() for k in range(10)]
-    y0 = scene.physical_position(scene.state.position)[:, 1]
+    y0 = np.asarray(scene.state.position)[:, 1]
     fluid0 = np.asarray(scene.state.kind) == m.FLUID
     bottom0 = fluid0 & (y0 < scene.config.l0)
     hydro = 1.0 - y0[bottom0].mean() / scene.reference.depth  # rho g (H - y) / rho g H
@@ -145,7 +162,7 @@ def _inside_the_tank(scene, frames, width, dx):
     worst = -np.inf
     for f in frames:
         fluid = np.asarray(f.kind) == m.FLUID
-        x = scene.physical_position(f.position)[fluid]
+        x = np.asarray(f.position)[fluid]
         assert np.all(np.isfinite(x)) and np.all(np.isfinite(np.asarray(f.pressure))), f.time
         assert np.all(np.isfinite(np.asarray(f.velocity))), f.time
         past = max(-x[:, 0].min(), x[:, 0].max() - width, -x[:, 1].min()) / dx
@@ -173,7 +190,7 @@ def test_dam_break_runs_to_T10_through_impact_and_sloshing():
     r = m.simulate(scene, 10.0 * tau, save_every=0.1 * tau)
     assert r.frames[-1].time == pytest.approx(10.0 * tau)
     past = _inside_the_tank(scene, r.frames, width, a / scene.options["resolution"])
-    xs = [scene.physical_position(f.position)[np.asarray(f.kind) == m.FLUID] for f in r.frames]
+    xs = [np.asarray(f.position)[np.asarray(f.kind) == m.FLUID] for f in r.frames]
     run_up = max(np.max(x[x[:, 0] > width - 0.25 * a, 1], initial=0.0) for x in xs)
     late = [x for x, f in zip(xs, r.frames) if f.time >= 6.0 * tau]
     assert len(late) >= 5
@@ -201,7 +218,7 @@ def test_hexagonal_lattice_constants_match_the_tank_lattice():
     c = scene.config
     pos = jnp.asarray(scene.state.position)
     pairs = build_pairs(pos, neighbor_search(c, scene.domain).allocate(pos).idx, scene.domain)
-    x = scene.physical_position(pos)
+    x = np.asarray(pos)
     mid = np.argmin(np.sum((x - [scene.reference.width / 2, scene.reference.depth / 2]) ** 2, -1))
     for re in (c.re_density, c.re_laplacian):
         w = np.asarray(ops.pair_weights(pairs, re * c.l0))[mid]
@@ -234,7 +251,7 @@ def test_wall_normals_point_into_the_tank():
         fixed=fixed, moving=~fixed, solid=None,
     )  # fmt: skip
     nrm = np.asarray(c.get(m.effects.Walls).normals(ctx))
-    x = scene.physical_position(pos)
+    x = np.asarray(pos)
     width, l0 = scene.reference.width, c.l0
     wall = kind == m.WALL
     floor = wall & (x[:, 1] > -l0) & (x[:, 0] > 4 * l0) & (x[:, 0] < width - 4 * l0)
@@ -263,7 +280,7 @@ def test_floor_wall_pressure_follows_the_hydrostatic_head(neumann):
     scene = dataclasses.replace(scene, config=dataclasses.replace(scene.config, effects=effects))
     dt = scene.config.dt_max
     st = m.simulate(scene, dt).state
-    x = scene.physical_position(st.position)
+    x = np.asarray(st.position)
     kind, p = np.asarray(st.kind), np.asarray(st.pressure)
     mid = np.abs(x[:, 0] - scene.reference.width / 2) < 2 * scene.config.l0
     rho, g = scene.reference.rho, scene.reference.g

@@ -62,19 +62,11 @@ def test_overflow_reallocation_reproduces_ample_capacity_run(dtype):
     assert r_t.stats["steps"] == r_a.stats["steps"]
     # Same pairs, same arithmetic order; only the number of zero padding slots differs, which
     # can change XLA's reduction tree, hence a few ulps rather than bitwise.
-    tol = tol_for(dtype, 1e-12, 1e-5)
-    if np.dtype(dtype) == np.float32:
-        # In float32 those few-ulp differences accumulate over the run: on the hexagonal lattice
-        # the worst particles end 1.2-1.8e-5 apart in u_x, in the incoming gas at |u| = 1 (rho
-        # ~ 1, not at the shock; median difference 4.8e-7), i.e. 150-300 float32 ulps of the
-        # velocity, beyond the 1e-5 bound picked for it (on the square lattice the transverse
-        # instability took them to ~5e-5 in v_y). The float64 run (1e-12) checks the logic.
-        worst = max(
-            float(np.max(np.abs(np.asarray(getattr(r_t.state, f)) - getattr(r_a.state, f))))
-            for f in ("position", "velocity", "density", "pressure")
-        )
-        if worst > tol:
-            pytest.xfail(f"float32 rounding accumulated over the run (max diff {worst:.1e})")
+    # float64: the logic, to round-off. float32: the few-ulp differences of the reduction
+    # order accumulate over the run; the worst particle ends 2.3e-5 apart in u_x (measured;
+    # 1.2-1.8e-5 on earlier builds), in the incoming gas at |u| = 1, so the bound is 1.5x the
+    # largest of those: a wrong reallocation (a missed pair) changes the state by O(1e-2)
+    tol = tol_for(dtype, 1e-12, 3.5e-5)
     for f in ("position", "velocity", "density", "pressure"):
         np.testing.assert_allclose(getattr(r_t.state, f), getattr(r_a.state, f), rtol=tol, atol=tol)
     assert float(r_t.state.density.max()) > 1.5  # it did compress

@@ -79,13 +79,13 @@ def test_jittered_hydrostatic_tank_stays_stable(amplitude, seed):
     for f in r.frames:
         for name in ("position", "velocity", "pressure"):
             assert np.all(np.isfinite(np.asarray(getattr(f, name)))), (name, f.time)
-        x = sc.physical_position(f.position)[fluid]
+        x = np.asarray(f.position)[fluid]
         past = max(-x[:, 0].min(), x[:, 0].max() - ref.width, -x[:, 1].min())
         assert past < dx, f.time
         speed = np.sqrt(np.sum(np.asarray(f.velocity)[fluid] ** 2, -1)).max()
         assert speed < np.sqrt(2 * ref.g * ref.depth), f.time
     pb = np.array([bottom_pressure(f, sc) for f in r.frames]) / rgh
-    y0 = sc.physical_position(pos)[:, 1]
+    y0 = np.asarray(pos)[:, 1]
     hydro = 1.0 - y0[fluid & (y0 < sc.config.l0)].mean() / ref.depth
     assert pb[t > 0.05].mean() == pytest.approx(hydro, rel=0.10)
 
@@ -101,7 +101,7 @@ def test_strong_shock_reflection_at_a_closed_end_stays_in_the_tube():
     res = m.simulate(sc, 0.095)
     s = res.state
     fluid = np.asarray(s.kind) == m.FLUID
-    xy = sc.physical_position(s.position)
+    xy = np.asarray(s.position)
     gas, wall = xy[fluid], xy[~fluid]
     # no gas particle has passed an end-block particle of its own row
     same_row = np.abs(gas[:, None, 1] - wall[None, :, 1]) < 0.25 * sc.config.l0
