@@ -131,7 +131,6 @@ def _pictures(scene, result, out: Path) -> list[str]:
 
 
 def _run(args) -> int:
-    import numpy as np
 
     from . import scenes
     from .simulate import simulate
