@@ -7,9 +7,9 @@ differentiated through their adjoint). The parameters are the Monaghan coefficie
 space (they stay positive). Tuning runs at ``--tune-resolution`` particles along the tube (default
 50, for speed); the result is then checked with host runs at the default resolution (100) on Sod
 and on a held-out problem not used in tuning (Toro's test 1, the modified Sod with a sonic
-rarefaction), before and after. Tuning uses fixed steps (as many as the adaptive run takes),
-because gradients are taken at frozen step sizes: with adaptive steps they miss how ``dt`` moves
-with the parameters (``--adaptive`` tunes that way anyway, for comparison).
+rarefaction), before and after. Tuning runs with adaptive steps, whose gradient is the
+derivative of the run (the step size is differentiated too); ``--fixed-steps`` tunes on fixed
+steps, as many as the adaptive run takes, as the package's defaults were tuned.
 
 Writes ``experiments/tune_artificial_viscosity.json`` and ``tune_artificial_viscosity.png``
 (loss curve, parameter paths, held-out profiles)::
@@ -88,17 +88,20 @@ def main():
     ap.add_argument("--learning-rate", type=float, default=0.15)
     ap.add_argument("--tag", default="", help="suffix of the output file names")
     ap.add_argument(
-        "--adaptive", action="store_true", help="tune with adaptive steps (frozen-dt gradients)"
+        "--fixed-steps",
+        action="store_true",
+        help="tune on fixed steps (as many as the adaptive run takes), as the package's "
+        "defaults were tuned; by default the runs are adaptive and the gradient is theirs",
     )
     args = ap.parse_args()
     stem = "tune_artificial_viscosity" + (f"_{args.tag}" if args.tag else "")
 
     sc = scene_for("sod", args.tune_resolution)
     adaptive_steps = m.simulate(sc, sc.t_end).stats["steps"]
-    if not args.adaptive:
-        # Gradients are taken at frozen step sizes, so with adaptive steps they miss how dt moves
-        # with the parameters; tune on the same scheme with fixed steps (as many as the adaptive
-        # run takes), then check with the default adaptive runs.
+    if args.fixed_steps:
+        # the package's defaults were tuned this way, when gradients were taken at frozen step
+        # sizes: the same scheme with fixed steps (as many as the adaptive run takes), checked
+        # with the default adaptive runs
         dt = sc.t_end / adaptive_steps
         sc = sc.replace(config=sc.config.replace(fixed_dt=True, dt_max=dt, force_cfl=0.0))
     p0 = sc.params.replace(**START).astype(np.float64)
@@ -146,9 +149,7 @@ def main():
         device=str(jax.devices()[0]),
         tune_problem="sod",
         tune_resolution=args.tune_resolution,
-        tune_steps="adaptive (frozen-dt gradients)"
-        if args.adaptive
-        else f"fixed, {adaptive_steps} steps",
+        tune_steps=f"fixed, {adaptive_steps} steps" if args.fixed_steps else "adaptive",
         check_resolution=100,
         held_out="toro1_modified_sod",
         optimizer=f"optax.adam({args.learning_rate})",

@@ -23,3 +23,16 @@ def dtype(request):
 def tol_for(dtype, f64, f32):
     """Explicit tolerance per dtype (float32 carries ~7 digits)."""
     return f64 if np.dtype(dtype) == np.float64 else f32
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_programs():
+    """Drop the compiled programs of each test module when it ends: the suite compiles a few
+    hundred, and holding all of them exhausts the memory of a 24 GiB machine (LLVM then fails
+    to allocate)."""
+    yield
+    from mpsas_jax import differentiable, simulate
+
+    simulate._CHUNKS.clear()
+    differentiable._PLANS.clear()
+    jax.clear_caches()

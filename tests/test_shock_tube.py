@@ -20,14 +20,20 @@ def sod():
 
 
 def test_sod_accuracy(sod):
+    """Default Sod at t = 0.2, positions straight from ``result.state`` into the exact
+    solution. Measured (float64): L1(rho) 0.01122, L1(u) 0.02841, L1(P) 0.01462, shock 0.00646
+    right of the exact position (0.69 spacings), contact 1.9e-4 left of it, overshoot behind
+    the shock 3.85%. Each bound sits about 10% above its measured value (the contact's, a
+    difference of two particle positions, 60%), so a 20% slip fails."""
     scene, result = sod
     err = shock_tube_errors(result.state, scene)
-    l0 = scene.config.l0
     print({k: v for k, v in err.items() if k != "exact_waves"})
-    assert err["l1_density"] <= 0.02
-    assert abs(err["right_shock_measured"] - 0.8504) <= 2 * l0
-    assert abs(err["contact_error"]) <= 3 * l0
-    assert err["overshoot"] <= 0.10
+    assert err["l1_density"] <= 0.0124
+    assert err["l1_velocity"] <= 0.031
+    assert err["l1_pressure"] <= 0.0161
+    assert abs(err["right_shock_measured"] - 0.8504) <= 0.0075
+    assert abs(err["contact_error"]) <= 3e-4
+    assert err["overshoot"] <= 0.045
     assert result.stats["cg_residual_max"] < 10 * scene.config.tolerance(np.float64)
 
 
