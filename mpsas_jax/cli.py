@@ -168,7 +168,10 @@ def _run(args) -> int:
     if args.checkpoint_every is not None or args.resume:
         ckpt["checkpoint_dir"] = out / "checkpoint"
     try:
-        result = simulate(scene, t_end, save_every=save_every, progress=None, **ckpt)
+        # the dtype explicitly: a caller that switched x64 on (a test, a notebook) would
+        # otherwise get float64 from --float32
+        dtype = "float32" if args.float32 else "float64"
+        result = simulate(scene, t_end, dtype=dtype, save_every=save_every, progress=None, **ckpt)
     except SimulationError as e:
         if e.last_good_state is not None:
             path = save_state(out / "last_good.npz", e.last_good_state)

@@ -31,8 +31,9 @@ def _release_compiled_programs():
     hundred, and holding all of them exhausts the memory of a 24 GiB machine (LLVM then fails
     to allocate)."""
     yield
-    from mpsas_jax import differentiable, simulate
+    import importlib
 
-    simulate._CHUNKS.clear()
-    differentiable._PLANS.clear()
+    # the modules (the package re-exports a function named simulate)
+    importlib.import_module("mpsas_jax.simulate")._CHUNKS.clear()
+    importlib.import_module("mpsas_jax.differentiable")._PLANS.clear()
     jax.clear_caches()

@@ -209,8 +209,12 @@ def test_files_of_another_format_are_refused(tmp_path):
         load_state(tmp_path / "old.npz")
 
 
-def _interrupt_and_resume(sc, t_end, tmp_path, interrupt_at, every):
+def _interrupt_and_resume(sc, t_end, tmp_path, every):
+    """Interrupted one chunk before the end (so the checkpoint carries what the run grew on
+    the way: a reallocated list), resumed, and compared with the uninterrupted run."""
     full = m.simulate(sc, t_end)
+    chunk = sc.config.chunk_steps
+    interrupt_at = (full.stats["steps"] // chunk - 1) * chunk
     part = m.simulate(
         sc, t_end, checkpoint_every=every, checkpoint_dir=tmp_path, max_steps=interrupt_at
     )
@@ -226,7 +230,7 @@ def test_resume_after_a_neighbour_reallocation_is_bit_identical(tmp_path):
     uninterrupted one bit for bit."""
     sc = m.scenes.shock_tube(left=(1.0, 1.0, 1.0), right=(1.0, -1.0, 1.0), resolution=25)
     sc = sc.replace(config=sc.config.replace(capacity_multiplier=1.0, chunk_steps=5))
-    full, part, resumed = _interrupt_and_resume(sc, 0.06, tmp_path, 30, 0.01)
+    full, part, resumed = _interrupt_and_resume(sc, 0.06, tmp_path, 0.01)
     assert part.stats["reallocations"] >= 1 and full.stats["reallocations"] >= 1
     assert resumed.stats["neighbor_capacity"] == full.stats["neighbor_capacity"]
 
@@ -234,4 +238,4 @@ def test_resume_after_a_neighbour_reallocation_is_bit_identical(tmp_path):
 def test_resume_of_a_liquid_run_is_bit_identical(tmp_path):
     sc = m.scenes.dam_break(resolution=6)
     sc = sc.replace(config=sc.config.replace(chunk_steps=5))
-    _interrupt_and_resume(sc, 0.05, tmp_path, 15, 0.01)
+    _interrupt_and_resume(sc, 0.05, tmp_path, 0.01)

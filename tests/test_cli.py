@@ -211,8 +211,12 @@ def test_float32_from_the_command_line(tmp_path):
 def test_a_failed_run_exits_1_and_saves_its_last_good_state(tmp_path, monkeypatch, capsys):
     """A run that fails (here its pressure solve, capped at 2 CG iterations, does not converge)
     exits with status 1, says why in one line and leaves OUT/last_good.npz."""
-    import mpsas_jax.simulate as sim
+    import importlib
+
     from mpsas_jax.io import load_state
+
+    sim = importlib.import_module("mpsas_jax.simulate")  # the module (the package re-exports
+    # a function of the same name)
 
     real = sim.simulate
 

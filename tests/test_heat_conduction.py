@@ -73,8 +73,9 @@ def test_gaussian_bump_spreads_at_kappa_over_rho_cv():
     exact = peak0 * np.sqrt(S0**2 / s2) * np.exp(-((x - X_C) ** 2) / (2 * s2))
     l2 = float(np.linalg.norm(de - exact) / np.linalg.norm(exact))
     print(f"chi measured {chi_measured:.5f} vs {CHI} ({chi_measured / CHI - 1:+.2%}); L2 {l2:.3e}")
-    assert chi_measured == pytest.approx(CHI, rel=0.05)
-    assert l2 < 0.05
+    # measured +0.31% and 5.7e-4; bounds 1.5x those
+    assert chi_measured == pytest.approx(CHI, rel=0.005)
+    assert l2 < 8.5e-4
     # heat is conserved exactly by the pairwise fluxes (sum of m e, gas at rest)
     mass = np.asarray(scene.state.mass)
     e_tot = [np.sum(mass * np.asarray(f.energy)) for f in (result.frames[0], result.frames[-1])]

@@ -117,11 +117,10 @@ def test_strong_shock_reflection_at_a_closed_end_stays_in_the_tube():
 
 
 def test_float32_agrees_with_float64_on_sod():
-    """Default Sod at t = 0.2: the float32 density field is within 0.01 (mean absolute, 1.1% of
-    the density range) of the float64 one, and float32 meets the same Sod accuracy bound
-    (L1(rho) <= 0.02). Measured: mean |drho| 6.9e-3; L1 0.0170 (f32) and 0.0154 (f64) -- float32
-    is the noisier of the two because the gas's transverse instability (README, limits) grows
-    from rounding, so its L1 error is 11% larger; the bound is the accuracy target, not a fit."""
+    """Default Sod at t = 0.2 in both precisions. Measured: mean |rho32 - rho64| 2.2e-3 over the
+    gas, L1(rho) 0.01223 (float32) and 0.01122 (float64); float32 is the noisier of the two
+    (the gas's transverse motion grows from rounding). Bounds 1.5x the difference and 10%
+    above each L1."""
     sc = m.scenes.shock_tube()
     r64 = m.simulate(sc, 0.2, dtype=np.float64)
     r32 = m.simulate(sc, 0.2, dtype=np.float32)
@@ -130,8 +129,8 @@ def test_float32_agrees_with_float64_on_sod():
     e64 = shock_tube_errors(r64.state, sc)["l1_density"]
     e32 = shock_tube_errors(r32.state, sc)["l1_density"]
     print(f"mean |rho32 - rho64| = {d[fluid].mean():.2e}; L1 {e32:.5f} (f32) {e64:.5f} (f64)")
-    assert d[fluid].mean() < 0.01
-    assert e64 <= 0.02 and e32 <= 0.02
+    assert d[fluid].mean() < 3.3e-3
+    assert e64 <= 0.0124 and e32 <= 0.0135
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""No recompilation between chunks, or between runs of scenes of the same shape (issue 6).
+"""No recompilation between chunks, or between runs of scenes of the same shape.
 
 XLA compilations are counted with JAX's public monitoring hook (the backend-compile duration
 event), so the test sees every compile, including ones outside :mod:`mpsas_jax`'s own cache.

@@ -42,12 +42,14 @@ def test_sod_conserves_mass_and_energy(sod):
     # particle masses never change: mass is conserved exactly
     assert np.array_equal(np.asarray(result.state.mass), np.asarray(scene.state.mass))
     e0, e1 = total_energy(scene.state), total_energy(result.state)
-    assert abs(e1 / e0 - 1) < 1e-3
+    print(f"Sod energy change {e1 / e0 - 1:+.2e}")
+    # measured 7e-6 (the energy floor and the answering end blocks are the only leaks)
+    assert abs(e1 / e0 - 1) < 1e-5
 
 
 def test_sod_l1_density_converges_up_to_the_default_resolution(sod):
     """L1(rho) falls from 25 to 50 to 100 particles along the tube, with a fitted log-log order
-    of at least 0.6 (measured 0.0423/0.0183/0.0149, order 0.75). Above the default resolution
+    of at least 0.6 (measured 0.0289/0.0172/0.0112, order 0.68). Above the default resolution
     the error stalls (0.0151 at 200, experiments/shock_tubes.py): the compressed and expanded
     gas leaves the 1D lattice (README, limits), an open defect this test does not cover."""
     scene100, result100 = sod
@@ -60,25 +62,33 @@ def test_sod_l1_density_converges_up_to_the_default_resolution(sod):
     res = np.array(sorted(l1))
     err = np.array([l1[r] for r in res])
     assert np.all(np.diff(err) < 0)
+    # measured 0.0289 and 0.0172 at 25 and 50: each held 10% above
+    assert l1[25] <= 0.032 and l1[50] <= 0.019
     order = np.polyfit(np.log(1.0 / res), np.log(err), 1)[0]  # err ~ l0^order
-    assert order >= 0.6, order
+    assert order >= 0.6, order  # measured 0.68
 
 
 HARD = {
-    # name: (closed domain, check shock position of this side within 5%)
-    "toro3_blast_left": (True, "right_shock"),
-    "toro4_blast_right": (True, "left_shock"),
-    "einfeldt_123": (False, None),
-    "toro5_shock_collision": (False, None),
-    # stable and conservative; its light gas is heated ahead of the shock at this resolution,
-    # so the shock position is reported (experiments/shock_tubes.py), not bounded
-    "leblanc": (True, None),
+    # name: (closed domain: the energy change measured there, the side whose shock position is
+    # checked); measured at 50 particles: Toro 3 and 4 put the shock 0.4% / 0.5% of its travel
+    # from the exact position and change the energy by 1.8e-4 / 8e-5, LeBlanc by 3.2e-3 (its
+    # light gas is heated ahead of the shock at this resolution, so its shock position is
+    # reported by experiments/shock_tubes.py, not bounded); Einfeldt 123 and Toro 5 are open
+    # (their end pistons do work)
+    "toro3_blast_left": (1.8e-4, "right_shock"),
+    "toro4_blast_right": (8e-5, "left_shock"),
+    "einfeldt_123": (None, None),
+    "toro5_shock_collision": (None, None),
+    "leblanc": (3.2e-3, None),
 }
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(HARD))
 def test_hard_case_stays_stable(name):
+    """Finite, positive, mass exact, every CG solve converged; where closed, energy within
+    1.5x its measured change; the blast waves' shocks within 0.8% of their travel (1.5x the
+    measured 0.5%)."""
     prob, _, _ = riemann.standard_problems()[name]
     scene = m.scenes.shock_tube_for(prob, 50)
     result = m.simulate(scene, prob.t_end)
@@ -90,10 +100,13 @@ def test_hard_case_stays_stable(name):
     assert np.min(np.asarray(st.pressure)[f]) > 0
     assert np.array_equal(np.asarray(st.mass), np.asarray(scene.state.mass))
     assert result.stats["cg_residual_max"] < 10 * scene.config.tolerance(np.float64)
-    closed, side = HARD[name]
-    if closed:
-        assert abs(total_energy(st) / total_energy(scene.state) - 1) < 0.01
+    energy, side = HARD[name]
+    if energy is not None:
+        change = total_energy(st) / total_energy(scene.state) - 1
+        print(f"{name}: energy change {change:+.2e}")
+        assert abs(change) < 1.5 * energy
     if side:
         err = shock_tube_errors(st, scene)
         travel = abs(err["exact_waves"][side] - prob.x0)
-        assert abs(err[f"{side}_error"]) <= 0.05 * travel
+        print(f"{name}: shock error {err[f'{side}_error'] / travel:+.4f} of its travel")
+        assert abs(err[f"{side}_error"]) <= 0.008 * travel

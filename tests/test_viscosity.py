@@ -55,7 +55,8 @@ def test_shear_wave_decays_at_nu_k2():
     scene, k, nu = shear_wave((fx.Liquid(), fx.Viscosity()))
     rate = decay_rate(scene, k, 1.0 / (nu * k * k))
     print(f"decay rate {rate:.5f} vs nu k^2 = {nu * k * k:.5f} ({rate / (nu * k * k) - 1:+.2%})")
-    assert rate == pytest.approx(nu * k * k, rel=0.05)
+    # measured 0.7% below nu k^2; bound 1.5x that
+    assert rate == pytest.approx(nu * k * k, rel=0.011)
 
 
 def test_shear_wave_without_viscosity_does_not_decay():
