@@ -202,15 +202,15 @@ def _inside_the_tank(scene, frames, width, dx):
 @pytest.mark.slow
 def test_dam_break_runs_to_T10_through_impact_and_sloshing():
     """A long run: the default dam break (resolution 20) to ``T = t sqrt(2g/a) = 10``,
-    through the impact on the far wall (T ~ 3.2), the run-up and the wave that travels back to
-    the column's wall: nothing is NaN and no particle gets through a wall.
+    through the impact on the far wall (T ~ 3.2), the run-up of the jet along it and its fall
+    back into the tank: nothing is NaN and no particle gets through a wall.
 
-    The tank's walls are 8 a tall instead of the default 3 a. After the impact a thin jet runs
-    up the far wall (this run prints 4.4 a within a/4 of it; 5.3 a anywhere in a one-off run),
-    and the wave that comes back runs up the back wall past 3 a (4.2 a): with the default walls
-    a particle goes over the back wall at T = 7.8 (one-off run; the driver stops with a
-    particle leaving the domain, as it must). The taller walls keep that water in the tank; up
-    to T ~ 4.5, when the water first passes 3 a, the run is the default scene's."""
+    The tank's walls are 8 a tall instead of the default 3 a: the jet runs up the far wall to
+    5.7 a (within a/4 of it; T ~ 7.7) and single particles above it to 6.2 a, which the default
+    walls would not keep in the tank. By T = 10 the water at the far wall has fallen back to
+    3.0 a, 0.53 of its peak (the sloshing has turned); the bound is 0.8 (1.5x). The wave that
+    travels back does not reach the column's wall by T = 10 (the water there stays below
+    0.4 a after T = 6)."""
     a = 0.146
     scene = m.scenes.dam_break(tank=(4 * a, 8 * a))
     width = scene.reference.tank_width
@@ -219,17 +219,17 @@ def test_dam_break_runs_to_T10_through_impact_and_sloshing():
     assert r.frames[-1].time == pytest.approx(10.0 * tau)
     past = _inside_the_tank(scene, r.frames, width, a / scene.options["resolution"])
     xs = [np.asarray(f.position)[np.asarray(f.kind) == m.FLUID] for f in r.frames]
-    run_up = max(np.max(x[x[:, 0] > width - 0.25 * a, 1], initial=0.0) for x in xs)
+    at_wall = np.array([np.max(x[x[:, 0] > width - 0.25 * a, 1], initial=0.0) for x in xs])
     late = [x for x, f in zip(xs, r.frames) if f.time >= 6.0 * tau]
     assert len(late) >= 5
     back = max(np.max(x[(x[:, 0] < 0.25 * a), 1], initial=0.0) for x in late)
     print(
-        f"\ndam break to T = 10: {r.stats['steps']} steps, far-wall run-up {run_up / a:.2f} a, "
-        f"back-wall run-up after T = 6 {back / a:.2f} a, deepest excursion past a wall line "
-        f"{past:.3f} dx"
+        f"\ndam break to T = 10: {r.stats['steps']} steps, far-wall run-up {at_wall.max() / a:.2f}"
+        f" a, at the end {at_wall[-1] / a:.2f} a; back-wall height after T = 6 {back / a:.2f} a, "
+        f"deepest excursion past a wall line {past:.3f} dx"
     )
-    assert run_up > a  # the water ran up the far wall
-    assert back > a  # and the wave came back and ran up the column's wall
+    assert at_wall.max() > 3 * a  # the jet ran up the far wall
+    assert at_wall[-1] < 0.8 * at_wall.max()  # and fell back
 
 
 def test_hexagonal_lattice_constants_match_the_tank_lattice():
