@@ -37,3 +37,41 @@ def _release_compiled_programs():
     importlib.import_module("mpsas_jax.simulate")._CHUNKS.clear()
     importlib.import_module("mpsas_jax.differentiable")._PLANS.clear()
     jax.clear_caches()
+
+
+# Compilation time per test, reported at the end of the run (``pytest -s`` or the terminal
+# summary): on a 2-core CPU compilation is a large share of the suite's time, and this says
+# which tests pay it.
+_COMPILE = {"test": None, "total": 0.0, "per_test": {}}
+_COMPILE_EVENTS = (
+    "/jax/core/compile/backend_compile_duration",
+    "/jax/core/compile/jaxpr_to_mlir_module_duration",
+)
+
+
+def _on_duration(name, secs, **_):
+    if name in _COMPILE_EVENTS:
+        _COMPILE["total"] += secs
+        t = _COMPILE["test"]
+        _COMPILE["per_test"][t] = _COMPILE["per_test"].get(t, 0.0) + secs
+
+
+jax.monitoring.register_event_duration_secs_listener(_on_duration)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    _COMPILE["test"] = item.nodeid
+    yield
+    _COMPILE["test"] = None
+
+
+def pytest_terminal_summary(terminalreporter):
+    if not _COMPILE["per_test"]:
+        return
+    tr = terminalreporter
+    tr.section("compilation time (XLA, in this process)")
+    tr.write_line(f"total {_COMPILE['total']:.1f} s")
+    top = sorted(_COMPILE["per_test"].items(), key=lambda kv: -kv[1])[:15]
+    for nodeid, secs in top:
+        tr.write_line(f"{secs:7.1f} s  {nodeid}")

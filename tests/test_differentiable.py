@@ -283,25 +283,24 @@ def _theil_sen(x, y):
 
 
 @pytest.mark.slow
-def test_gradient_over_a_full_default_sod_run_is_finite_and_informative():
-    """Default Sod (100 particles along the tube) to t = 0.2, 200 fixed steps: back-propagating
+def test_gradient_over_a_full_sod_run_is_finite_and_informative():
+    """Sod with 50 particles along the tube to t = 0.2, 100 fixed steps: back-propagating
     through the whole run neither blows up nor vanishes. The gradient of the density error
     with respect to alpha and beta agrees with the slope of the loss itself, fitted
-    (Theil-Sen) to 9 runs at alpha = 1 +- 0.04 (and beta = 2 +- 0.04), run as one batched
-    sweep. Measured: alpha AD -9.563e-6 against the fit -9.781e-6 (2.2%), beta -4.542e-6
-    against -4.600e-6 (1.3%); on the previous build (the same scheme, round-off apart, the
-    differences as host runs) -9.753e-6 against -9.669e-6 (0.9%) and 0.5%. The loss's jumps
-    make both the gradient and the fit move by about 2% with round-off, so the bound is 1.5x
-    the largest seen: 3.5%.
+    (Theil-Sen) to 5 runs at alpha = 1 +- 0.04 (and beta = 2 +- 0.04), run as one batched
+    sweep. Measured: alpha AD 4.835e-6 against the fit 4.810e-6 (0.54%; 0.28% against a fit
+    to 9 runs, so the rest is the fit's own curvature error), beta 6.736e-6 against 6.733e-6
+    (0.04%); held to 0.8% (1.5x the larger).
 
-    Why a robust fit and not central differences: over 200 steps the loss has small jumps
-    (discrete events of the scheme: at alpha = 0.98 it sits 3.0e-7 below the line through its
-    neighbours, on a loss of 6.0e-4 that changes by 8e-7 over the whole +-0.04), so a single
-    difference that straddles one measures the jump, not the slope. The steps are fixed so
-    that the 9 runs take the same number of steps (an adaptive run's count moves with alpha).
+    Why a fit over +-0.04 and not central differences at a small step: over a whole run the
+    loss can have small jumps (discrete events of the scheme; with 100 particles at t = 0.2 it
+    sits 3.0e-7 below the line through its neighbours at alpha = 0.98, on a loss of 6.0e-4),
+    and a single difference that straddles one measures the jump, not the slope. The steps
+    are fixed so that the runs take the same number of steps (an adaptive run's count moves
+    with alpha).
     """
-    sc = m.scenes.shock_tube()
-    cfg = sc.config.replace(fixed_dt=True, dt_max=0.2 / 200, force_cfl=0.0, cg_tol=1e-12)
+    sc = m.scenes.shock_tube(resolution=50)
+    cfg = sc.config.replace(fixed_dt=True, dt_max=0.2 / 100, force_cfl=0.0, cg_tol=1e-12)
     sc = dataclasses.replace(sc, config=cfg)
     err = _density_error(sc, 0.2)
     # at Monaghan's alpha = 1, beta = 2 and the switch constants 0.1, 0.2, where the figures
@@ -312,12 +311,12 @@ def test_gradient_over_a_full_default_sod_run_is_finite_and_informative():
         return err(m.simulate(sc, 0.2, params=p0.replace(av_alpha=a, av_beta=b)).state)
 
     ga, gb = (float(g) for g in jax.grad(loss, argnums=(0, 1))(1.0, 2.0))
-    d = np.linspace(-0.04, 0.04, 9)
+    d = np.linspace(-0.04, 0.04, 5)
     members = [p0.replace(av_alpha=1.0 + x, av_beta=2.0) for x in d]
     members += [p0.replace(av_alpha=1.0, av_beta=2.0 + x) for x in d]
     vals = np.asarray(err(m.sweep(sc, 0.2, members).state))
-    fa, fb = _theil_sen(d, vals[:9]), _theil_sen(d, vals[9:])
+    fa, fb = _theil_sen(d, vals[:5]), _theil_sen(d, vals[5:])
     print(f"full Sod: dL/dalpha AD {ga:.5e} fit {fa:.5e}; dL/dbeta AD {gb:.5e} fit {fb:.5e}")
     assert np.isfinite(ga) and np.isfinite(gb)
-    assert abs(ga - fa) <= 0.035 * abs(fa)
-    assert abs(gb - fb) <= 0.035 * abs(fb)
+    assert abs(ga - fa) <= 0.008 * abs(fa)
+    assert abs(gb - fb) <= 0.008 * abs(fb)
