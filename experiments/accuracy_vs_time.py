@@ -1,4 +1,4 @@
-"""What accuracy costs in time: error against wall time for Sod and the dam break (issue 6).
+"""What accuracy costs in time: error against wall time for Sod and the dam break.
 
     python experiments/accuracy_vs_time.py     # about 15 minutes on 2 cores
 

@@ -1,6 +1,6 @@
 """Performance benchmark: particle-steps per second against N, the time of a step split into its
 parts, CG iterations, compile time, peak memory, and the CG matrix-vector product against this
-machine's memory bandwidth (issue 6).
+machine's memory bandwidth.
 
     python experiments/benchmark.py            # the full study (about 15 minutes on 2 cores)
     python experiments/benchmark.py --quick    # small sizes only (a smoke run)
@@ -132,10 +132,10 @@ def one(scene_name, kwargs, steps):
     import numpy as np
 
     import mpsas_jax as m
+    from mpsas_jax.driver import compiled_chunk
     from mpsas_jax.neighbors import build_pairs
     from mpsas_jax.pressure import PressureSystem
     from mpsas_jax.rollout import neighbor_search
-    from mpsas_jax.simulate import compiled_chunk
     from mpsas_jax.step import make_step
 
     scene = getattr(m.scenes, scene_name)(**kwargs)

@@ -2,7 +2,7 @@
 
 * dam break (Martin & Moyce 1952): the front ``Z/a`` against ``T = t sqrt(2g/a)`` to ``T = 6``
   (through the impact on the far wall) at 15, 20 (default) and 30 particles across the column;
-  the mean relative deviation over the points before the far wall (METHOD.md's largest-x
+  the mean relative deviation over the points before the far wall (the largest-x
   front and the connected front), particle counts, steps, wall time, how high the water ran up
   the far wall, how high any particle got and how far into the walls the water got;
 * hydrostatic tank at 10, 20 (default) and 30 rows over the depth, run to 2 s: bottom pressure

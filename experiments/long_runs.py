@@ -1,4 +1,4 @@
-"""Issue 7's long runs: the resting tank for 10 s and the dam break to T = t sqrt(2g/a) = 10.
+"""Long runs: the resting tank for 10 s and the dam break to T = t sqrt(2g/a) = 10.
 
 * ``hydrostatic``: the default tank (20 rows, 340 fluid particles) for 10 s, a frame every 5
   steps. Records the bottom pressure (mean of the fluid within ``l0`` of the floor) over

@@ -7,8 +7,8 @@
 * shock tube (Sod, 100 particles along the tube) at t = 0.2: density against x with the
   exact solution, and the particles of the strip coloured by density;
 * hydrostatic tank (resolution 20) at t = 0.1 s: pressure against depth with rho g (H - y),
-  and the particles coloured by pressure (the tank's slow instability, see the README's
-  limits, has not grown by then).
+  and the particles coloured by pressure (the tank's slow instability, see docs/limitations.md,
+  has not grown by then).
 
 Writes ``scene_pictures.png`` and ``scene_pictures.json`` (the times and headline numbers).
 """

@@ -1,6 +1,6 @@
 """Shock-tube study: Sod convergence, the hard Riemann problems, and the acoustic sound speed.
 
-Produces every shock-tube figure quoted in the README's status section:
+Produces every shock-tube figure quoted in docs/validation.md and docs/limitations.md:
 
 * Sod at 25/50/100/200 particles along the tube: L1 errors of rho, u, P against the exact solution,
   shock/contact position errors, overshoot, energy drift, the fitted orders of L1(rho) in l0

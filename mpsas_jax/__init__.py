@@ -14,7 +14,10 @@ from . import resources as resources
 from . import riemann as riemann
 from . import scenes as scenes
 from . import validation as validation
+from .caches import clear_caches as clear_caches
 from .config import Config as Config
+from .errors import CGConvergenceWarning as CGConvergenceWarning
+from .errors import SimulationError as SimulationError
 from .kernel import lattice_constants as lattice_constants
 from .kernel import weight as weight
 from .neighbors import Domain as Domain
@@ -25,10 +28,8 @@ from .neighbors import build_pairs as build_pairs
 from .pressure import PressureSystem as PressureSystem
 from .rollout import make_chunk as make_chunk
 from .scenes import Scene as Scene
-from .simulate import CGConvergenceWarning as CGConvergenceWarning
 from .simulate import Frame as Frame
 from .simulate import Result as Result
-from .simulate import SimulationError as SimulationError
 from .simulate import simulate as simulate
 from .state import DUMMY as DUMMY
 from .state import FLUID as FLUID

@@ -22,8 +22,6 @@ class UsageError(Exception):
 
 
 def _parse_sets(items, scene):
-    from .state import Params
-
     builder, params = {}, {}
     opts = set(scene.options)
     for item in items or []:
@@ -35,14 +33,14 @@ def _parse_sets(items, scene):
         except json.JSONDecodeError:
             # Python spellings of the booleans too (JSON has only true/false)
             val = {"true": True, "false": False}.get(value.strip().lower(), value)
-        if name in Params.names():
+        if name in scene.params:
             params[name] = val
         elif name in opts:
             builder[name] = val
         else:
             raise UsageError(
                 f"unknown parameter {name!r} for scene {scene.name!r}; valid names are "
-                f"{sorted(opts)} (scene options) and {Params.names()} (params)"
+                f"{sorted(opts)} (scene options) and {scene.params.names()} (params)"
             )
     return builder, params
 
@@ -161,8 +159,8 @@ def _run(args) -> int:
         f"t_end = {t_end:g}, effects: {', '.join(scene.config.effect_names)}",
         flush=True,
     )
+    from .errors import SimulationError
     from .io import save_state
-    from .simulate import SimulationError
 
     ckpt = dict(checkpoint_every=args.checkpoint_every, resume=args.resume)
     if args.checkpoint_every is not None or args.resume:
@@ -252,7 +250,7 @@ def main(argv=None) -> int:
         print(f"mpsas: error: {e}", file=sys.stderr)
         return 2
     except Exception as e:  # a run that failed: say why in one line, exit 1
-        from .simulate import SimulationError
+        from .errors import SimulationError
 
         if isinstance(e, SimulationError):
             print(f"mpsas: simulation failed: {e}", file=sys.stderr)

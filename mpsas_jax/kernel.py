@@ -39,7 +39,7 @@ def lattice_constants(
 ) -> tuple[float, float, int]:
     """``(n0, lambda/l0^2, neighbour count)`` on a perfect lattice of unit spacing.
 
-    Example (``../shared/METHOD.md``, table 1): ``lattice_constants(2, 2.1)`` is
+    Example (``docs/method.md``, lattice constants): ``lattice_constants(2, 2.1)`` is
     ``(6.5397, 1.3884, 12)`` to four decimals.
 
     With ``hexagonal=True`` (2D only) the lattice is hexagonal (triangular): rows

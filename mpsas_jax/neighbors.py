@@ -22,6 +22,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax_md import partition
 
+from .caches import BoundedCache
+
 __all__ = ["Domain", "NeighborSearch", "Pairs", "PerformanceWarning", "build_pairs"]
 
 
@@ -182,8 +184,8 @@ class NeighborSearch:
         return int(nbrs.idx.shape[-1])
 
 
-_FN_CACHE: dict = {}
-_CELL_FN_CACHE: dict = {}
+_FN_CACHE = BoundedCache(maxsize=64)
+_CELL_FN_CACHE = BoundedCache(maxsize=64)
 
 #: particle count above which an all-pairs neighbour search draws a PerformanceWarning
 ALL_PAIRS_WARN = 4096
@@ -216,7 +218,7 @@ def _neighbor_fn(domain, cutoff, skin, capacity_multiplier):
             # later JAX): hand it int32 candidates
             custom_mask_function=_as_int32,
         )
-        _FN_CACHE[key] = fn
+        _FN_CACHE.put(key, fn)
     return fn
 
 

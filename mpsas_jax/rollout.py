@@ -3,7 +3,9 @@
 Following JAX-CFD's ``funcutils.repeated``: a chunk is ``lax.scan`` over the step, with the
 neighbour list updated inside (never allocated). The chunk carries an overflow bit and an
 escape bit (a fluid particle left the box on a closed axis) for the host to check afterwards;
-the host driver (:mod:`mpsas_jax.simulate`) redoes the chunk after reallocating.
+the host driver (:mod:`mpsas_jax.driver`) redoes the chunk after reallocating. :func:`rollout`
+is the whole run as one such chunk, for traced parameters (``jax.grad``, ``jax.vmap``,
+``jax.jit``).
 
 Each step takes ``dt = min(stable_dt, t_end - t)``; once ``t`` reaches ``t_end`` the remaining
 steps of the chunk leave the state unchanged, so a run ends exactly at ``t_end``. Each step is
@@ -15,6 +17,7 @@ step.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 import jax
@@ -25,7 +28,7 @@ from .neighbors import Domain, NeighborSearch
 from .state import FLUID, Params, State
 from .step import StepInfo, make_step, stable_dt
 
-__all__ = ["ChunkOut", "make_chunk", "neighbor_search"]
+__all__ = ["ChunkOut", "Plan", "make_chunk", "neighbor_search", "rollout", "cg_converged"]
 
 
 @jax.tree_util.register_dataclass
@@ -47,25 +50,10 @@ def neighbor_search(config: Config, domain: Domain) -> NeighborSearch:
     )
 
 
-def make_chunk(
-    config: Config, domain: Domain, steps: int, batched: bool = False, traced: bool = False
-):
-    """``chunk(state, nbrs, params, t_end) -> (state, nbrs, ChunkOut)``, pure and jittable.
-
-    ``traced``: the chunk of the pure rollout (:func:`mpsas_jax.differentiable.rollout`), whose
-    pressure solves give NaN when they do not converge (:func:`mpsas_jax.step.make_step`).
-
-    With ``batched=True`` every argument but ``t_end`` carries a leading batch axis (a sweep).
-    The step is ``vmap``-ed, but the neighbour-list update is not: under ``vmap`` jax-md's
-    rebuild test would become a select that rebuilds every list at every step, and a vmapped
-    cell-list build is slow on the CPU. Instead the lists are updated one member at a time
-    (``lax.map``, each by its own test) in steps where some member has moved far enough to need
-    it, so every member follows exactly the path of its own single run.
-    """
-    step = make_step(config, domain, traced=traced)
-    search = neighbor_search(config, domain)
-    # a little below jax-md's own threshold (skin/2): the gate may open early, never late
-    gate2 = (0.45 * search.skin) ** 2
+def _advance_fn(config: Config, domain: Domain, step):
+    """``advance(state, nbrs, params, overflow, escaped, t_end, eps)``: one step of length
+    ``min(stable_dt, t_end - t)`` (the last two split evenly), or none once ``t_end`` is
+    reached; with the overflow and escape flags and the step's :class:`StepInfo`."""
 
     def advance(state, nbrs, params, overflow, escaped, t_end, eps):
         dtype = state.position.dtype
@@ -109,6 +97,15 @@ def make_chunk(
         )
         return state, overflow, escaped, info
 
+    return advance
+
+
+def _batch_update_fn(search: NeighborSearch):
+    """``update_batch(position, nbrs)``: a sweep's lists, updated one member at a time in
+    steps where some member has moved far enough to need it."""
+    # a little below jax-md's own threshold (skin/2): the gate may open early, never late
+    gate2 = (0.45 * search.skin) ** 2
+
     def update_batch(position, nbrs):
         need = jnp.max(jax.vmap(search.moved2)(position, nbrs)) > gate2
 
@@ -117,6 +114,28 @@ def make_chunk(
             return jax.lax.map(lambda a: search.update(a[0], a[1]), (position, n))
 
         return jax.lax.cond(need, rebuild, lambda n: n, nbrs)
+
+    return update_batch
+
+
+def make_chunk(
+    config: Config, domain: Domain, steps: int, batched: bool = False, traced: bool = False
+):
+    """``chunk(state, nbrs, params, t_end) -> (state, nbrs, ChunkOut)``, pure and jittable.
+
+    ``traced``: the chunk of the pure rollout (:func:`mpsas_jax.differentiable.rollout`), whose
+    pressure solves give NaN when they do not converge (:func:`mpsas_jax.step.make_step`).
+
+    With ``batched=True`` every argument but ``t_end`` carries a leading batch axis (a sweep).
+    The step is ``vmap``-ed, but the neighbour-list update is not: under ``vmap`` jax-md's
+    rebuild test would become a select that rebuilds every list at every step, and a vmapped
+    cell-list build is slow on the CPU. Instead the lists are updated one member at a time
+    (``lax.map``, each by its own test) in steps where some member has moved far enough to need
+    it, so every member follows exactly the path of its own single run.
+    """
+    search = neighbor_search(config, domain)
+    advance = _advance_fn(config, domain, make_step(config, domain, traced=traced))
+    update_batch = _batch_update_fn(search)
 
     def chunk(state: State, nbrs, params: Params, t_end):
         dtype = state.position.dtype
@@ -160,3 +179,77 @@ def make_chunk(
         return state, nbrs, ChunkOut(overflow=overflow, escaped=escaped, info=info)
 
     return chunk
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """Sizes of a pure rollout: ``steps`` scan steps, neighbour ``capacity`` slots."""
+
+    steps: int
+    capacity: int
+
+    def with_margins(self, step_margin: float = 1.25, capacity_margin: float = 1.25) -> Plan:
+        """The sizes with room for parameter values other than the planned ones (a larger
+        sound speed takes more steps): ``ceil(step_margin steps) + 4`` steps and
+        ``ceil(capacity_margin capacity)`` slots."""
+        return Plan(
+            steps=int(math.ceil(step_margin * self.steps)) + 4,
+            capacity=int(math.ceil(capacity_margin * self.capacity)),
+        )
+
+
+def _poison(state, ok):
+    """Every float leaf of ``state`` replaced by NaN where ``ok`` is False."""
+
+    # a product, not a select, so that gradients through a failed run are NaN as well
+    factor = jnp.where(ok, 1.0, jnp.nan)
+
+    def f(x):
+        if jnp.issubdtype(x.dtype, jnp.floating):
+            return x * factor.astype(x.dtype)
+        return x
+
+    return jax.tree_util.tree_map(f, state)
+
+
+def rollout(scene, params, t_end: float, *, steps: int, capacity: int, dtype=None):
+    """Pure run of ``scene`` to ``t_end`` in one ``lax.scan`` of ``steps`` steps.
+
+    Safe under ``jax.grad``, ``jax.vmap`` and ``jax.jit`` with respect to ``params`` (the scene's
+    initial state and ``t_end`` are host values). The neighbour list is allocated here, on the
+    host, from the initial positions with ``capacity`` slots.
+
+    Returns:
+      ``(state, ok)``: the final :class:`~mpsas_jax.state.State` and a traced bool that is False
+      if the neighbour buffer overflowed, a fluid particle left the box, a pressure solve did
+      not converge (:func:`cg_converged`) or ``steps`` did not reach ``t_end``; the state's
+      floats are then NaN.
+    """
+    config, domain = scene.config, scene.domain
+    dtype = jnp.zeros(()).dtype if dtype is None else jnp.dtype(dtype)
+    params = params.astype(dtype)
+    search = neighbor_search(config, domain)
+    # the initial state is a host value: allocate eagerly even inside a jit trace
+    with jax.ensure_compile_time_eval():
+        state = scene.state.astype(dtype)
+        nbrs = search.allocate(state.position)
+        have = int(nbrs.idx.shape[-1])
+        if capacity > have:
+            nbrs = search.allocate(state.position, extra_capacity=capacity - have)
+    chunk = make_chunk(config, domain, int(steps), traced=True)
+    t_end_arr = jnp.asarray(t_end, dtype)
+    final, _, out = chunk(state, nbrs, params, t_end_arr)
+    eps = 8 * jnp.finfo(dtype).eps * max(abs(float(t_end)), 1.0)
+    reached = jnp.abs(final.time - t_end_arr) <= eps
+    ok = ~out.overflow & ~out.escaped & reached & cg_converged(out.info, config, dtype)
+    return _poison(final, ok), ok
+
+
+def cg_converged(info, config, dtype):
+    """Whether every pressure solve of a chunk's steps converged by the host driver's rule:
+    residual at most ``cg_check * cg_tol``, and at most ``cg_tol`` where it stopped at
+    ``cg_maxiter`` (a NaN residual fails)."""
+    tol = config.tolerance(dtype)
+    res, its = info.cg_residual, info.cg_iterations
+    ok = (res <= config.cg_check * tol) & ((its < config.cg_maxiter) | (res <= tol))
+    return jnp.all(ok)

@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["State", "Params", "FLUID", "WALL", "DUMMY", "KIND_NAMES"]
+__all__ = ["State", "Params", "params_for", "FLUID", "WALL", "DUMMY", "KIND_NAMES"]
 
 #: ``State.kind`` of fluid particles (they move and carry the flow).
 FLUID = 0
@@ -83,70 +83,132 @@ class State:
         return State(kind=jnp.asarray(self.kind, jnp.int32), **cast)
 
 
-@_register
-@dataclasses.dataclass(frozen=True)
+@jax.tree_util.register_pytree_node_class
 class Params:
-    """Traced physical and numerical parameters (floats; differentiable and ``vmap``-able).
+    """Traced physical and numerical parameters: floats a user may differentiate or ``vmap``.
 
-    Only the fields that the scene's effects use enter the compiled step; the rest are carried
-    along untouched. Units are the scene's (SI for the liquid scenes).
+    A scene's params are exactly the parameters its effects declare (``Effect.params``), so
+    ``jax.grad(loss)(scene.params)`` returns those and nothing else. Each is read as an
+    attribute (``params.gamma``) and changed with :meth:`replace`; asking for a name the scene's
+    effects do not use is an error that lists the valid ones. Units are the scene's (SI for the
+    liquid scenes). The names, by effect:
 
-    Attributes:
-      gravity: ``(d,)`` body acceleration ``g``.
-      viscosity: kinematic viscosity ``nu``.
-      gamma: ratio of specific heats of the ideal gas (> 1).
-      sound_speed: liquid sound speed ``c`` in the compressibility term ``1/(rho c^2 dt^2)``.
-      rest_density: liquid density ``rho0``.
-      relaxation: weight ``gamma_r`` of the density-error source ``gamma_r (n - n0)/(n0 dt^2)``
-        (Tanaka & Masunaga 2010), liquids only.
-      av_alpha, av_beta: Monaghan (1992) artificial-viscosity coefficients.
-      av_alpha_min, av_decay: Morris & Monaghan (1997) switch: floor of ``alpha`` and decay constant.
-        The defaults (0.90, 2.04, 0.065, 0.110) were tuned by gradient descent on Sod
-        (``experiments/tune_artificial_viscosity.py``, from Monaghan's 1, 2 and Morris &
-        Monaghan's 0.1, 0.2) and checked on a held-out shock tube (README, gradients).
-      av_conductivity: Price (2008) artificial-conductivity coefficient ``alpha_u``.
-      conductivity: heat conductivity ``kappa`` (for ``HeatConduction``).
-      heat_capacity: ``c_v`` of the gas (for ``HeatConduction``; ``T = e / c_v``).
-      restitution: coefficient of the collision (anti-clustering) model.
+    * ``Gravity``: ``gravity``, the ``(d,)`` body acceleration ``g``;
+    * ``Viscosity``: ``viscosity``, the kinematic viscosity ``nu``;
+    * ``IdealGas``: ``gamma``, the ratio of specific heats (> 1);
+    * ``Liquid``: ``sound_speed`` ``c`` of the compressibility term ``1/(rho c^2 dt^2)``,
+      ``rest_density`` ``rho0``, and ``relaxation``, the weight ``gamma_r`` of the
+      density-error source ``gamma_r (n - n0)/(n0 dt^2)`` (Tanaka & Masunaga 2010);
+    * ``ArtificialViscosity``: ``av_alpha``, ``av_beta`` (Monaghan 1992), ``av_alpha_min``,
+      ``av_decay`` (the Morris & Monaghan 1997 switch: floor of ``alpha`` and decay constant).
+      The defaults (0.90, 2.04, 0.065, 0.110) were tuned by gradient descent on Sod
+      (``experiments/tune_artificial_viscosity.py``) and checked on a held-out shock tube
+      (``docs/differentiability.md``);
+    * ``ArtificialConductivity``: ``av_conductivity``, Price's (2008) ``alpha_u``;
+    * ``HeatConduction``: ``conductivity`` ``kappa`` and ``heat_capacity`` ``c_v``
+      (``T = e / c_v``);
+    * ``Collisions``: ``restitution``, the coefficient of the anti-clustering model.
+
+    ``Params(**values)`` builds a set from names and values; a :class:`~mpsas_jax.scenes.Scene`
+    completes it with its effects' defaults and refuses names they do not use.
     """
 
-    gravity: Any = (0.0, -9.81)
-    viscosity: Any = 0.0
-    gamma: Any = 1.4
-    sound_speed: Any = 1500.0
-    rest_density: Any = 1000.0
-    relaxation: Any = 0.05
-    av_alpha: Any = 0.90
-    av_beta: Any = 2.04
-    av_alpha_min: Any = 0.065
-    av_decay: Any = 0.110
-    av_conductivity: Any = 1.0
-    conductivity: Any = 0.0
-    heat_capacity: Any = 1.0
-    restitution: Any = 0.2
+    __slots__ = ("_values",)
 
-    def replace(self, **changes) -> Params:
-        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
-        if unknown:
-            raise ValueError(
-                f"unknown parameter name(s) {sorted(unknown)}; valid names are {Params.names()}"
-            )
-        return dataclasses.replace(self, **changes)
+    def __init__(self, **values):
+        object.__setattr__(self, "_values", dict(sorted(values.items())))
+
+    # pytree: the values, in name order; the names are static
+    def tree_flatten(self):
+        return tuple(self._values.values()), tuple(self._values)
 
     @classmethod
-    def names(cls) -> list[str]:
-        return [f.name for f in dataclasses.fields(cls)]
+    def tree_unflatten(cls, names, leaves):
+        out = object.__new__(cls)
+        object.__setattr__(out, "_values", dict(zip(names, leaves)))
+        return out
+
+    def __getattr__(self, name):
+        values = object.__getattribute__(self, "_values")
+        if name in values:
+            return values[name]
+        if name.startswith("__"):
+            raise AttributeError(name)
+        raise AttributeError(
+            f"these params have no {name!r}: the scene's effects do not use it; its parameters "
+            f"are {list(values)}"
+        )
+
+    def __setattr__(self, name, value):
+        raise AttributeError("Params is immutable; use params.replace(name=value)")
+
+    def __reduce__(self):
+        return (_rebuild_params, (tuple(self._values.items()),))
+
+    def __repr__(self):
+        inner = ", ".join(f"{k}={v!r}" for k, v in self._values.items())
+        return f"Params({inner})"
+
+    def __eq__(self, other):
+        if not isinstance(other, Params) or self.names() != other.names():
+            return NotImplemented
+        return all(np.array_equal(np.asarray(a), np.asarray(b)) for a, b in zip(self, other))
+
+    __hash__ = None
+
+    def __iter__(self):
+        return iter(self._values.values())
+
+    def __contains__(self, name):
+        return name in self._values
+
+    def items(self):
+        return self._values.items()
+
+    def names(self) -> list[str]:
+        """The parameter names, in order."""
+        return list(self._values)
+
+    def replace(self, **changes) -> Params:
+        """A copy with the named values changed (only names these params have)."""
+        unknown = set(changes) - set(self._values)
+        if unknown:
+            raise ValueError(
+                f"unknown parameter name(s) {sorted(unknown)}: the scene's effects do not use "
+                f"them; valid names are {self.names()}"
+            )
+        return Params(**{**self._values, **changes})
 
     def astype(self, dtype) -> Params:
         """Every leaf as an array of ``dtype`` (NumPy dtypes stay on the host)."""
         host = isinstance(dtype, type) and issubclass(dtype, np.generic)
         conv = (lambda v: np.asarray(v, dtype)) if host else (lambda v: jnp.asarray(v, dtype))
-        return Params(**{f.name: conv(getattr(self, f.name)) for f in dataclasses.fields(self)})
+        return Params(**{k: conv(v) for k, v in self._values.items()})
 
     def to_dict(self) -> dict:
+        """Plain floats and lists (None for traced values), e.g. for JSON."""
         out = {}
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            v = v if isinstance(v, jax.core.Tracer) else np.asarray(v)
-            out[f.name] = None if isinstance(v, jax.core.Tracer) else v.tolist()
+        for k, v in self._values.items():
+            out[k] = None if isinstance(v, jax.core.Tracer) else np.asarray(v).tolist()
         return out
+
+
+def _rebuild_params(items):
+    return Params(**dict(items))
+
+
+def params_for(effects, given: Params | None = None, what: str = "the scene") -> Params:
+    """The params of ``effects``: each effect's declared defaults (``Effect.params``), with the
+    values in ``given``; a name in ``given`` that no effect declares is a ``ValueError``."""
+    defaults: dict = {}
+    for e in effects:
+        for k, v in getattr(e, "params", {}).items():
+            defaults.setdefault(k, np.asarray(v, np.float64))
+    values = dict(given.items()) if given is not None else {}
+    extra = sorted(set(values) - set(defaults))
+    if extra:
+        raise ValueError(
+            f"parameter(s) {extra} are not used by the effects of {what} "
+            f"({[type(e).__name__ for e in effects]}); their parameters are {sorted(defaults)}"
+        )
+    return Params(**{**defaults, **values})

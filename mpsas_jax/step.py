@@ -1,6 +1,6 @@
 """One MPS-AS time step, composed from the effects a scene declares.
 
-The step follows Arai & Koshizuka's MPS-AS split (``../shared/METHOD.md`` section 2):
+The step follows Arai & Koshizuka's MPS-AS split (``docs/method.md``):
 
 1. pair table and kernel weights at ``x^n`` (each radius once, shared by every operator);
 2. material density ``rho``, pressure variable ``p = P/rho`` (and, for a volume-weighted material,
@@ -144,157 +144,197 @@ def _sum(terms, like):
     return out
 
 
+def _pair_context(config, domain, state, idx, params, dt, walls):
+    """The step's pair table, kernel weights and particle masks at ``x^n``."""
+    l0 = config.l0
+    with jax.named_scope("pairs"):
+        pairs = build_pairs(state.position, idx, domain)
+        if walls:
+            fixed = state.kind != FLUID
+            solid = (state.kind != DUMMY).astype(state.position.dtype)
+            include = solid
+        else:
+            fixed = jnp.zeros(state.kind.shape, bool)
+            solid = jnp.ones(state.kind.shape, state.position.dtype)
+            include = None
+        w_n = ops.pair_weights(pairs, config.re_density * l0)
+        w_g = w_n if include is None else w_n * pairs.gather(include)
+        w_l = ops.pair_weights(pairs, config.re_laplacian * l0, include)
+        n = ops.number_density(w_n)
+    return Context(
+        config=config,
+        params=params,
+        state=state,
+        pairs=pairs,
+        dt=dt,
+        w_n=w_n,
+        w_g=w_g,
+        w_l=w_l,
+        n=n,
+        fixed=fixed,
+        moving=~fixed,
+        solid=solid,
+        include=include,
+        n0_w=config.n0,
+    )
+
+
+def _material_fields(ctx):
+    """The material's density, pressure variable, signal speed and (volume-weighted materials)
+    volume factors, own kernel weights and central correction scales."""
+    config, material, state, pairs = ctx.config, ctx.config.material, ctx.state, ctx.pairs
+    with jax.named_scope(type(material).__name__):
+        ctx.rho = material.density(ctx)
+        ctx.p = material.specific_pressure(ctx)
+        ctx.sound_speed = material.signal_speed(state.replace(density=ctx.rho), ctx.params)
+        if material.volume_weighted:
+            ctx.volume = state.mass / (ctx.rho * config.l0**config.dim)
+            ctx.n0_w = material.n0(config.dim)
+            ctx.w_r = material.pair_weights(ctx)
+            ctx.w_v = ctx.w_r * pairs.gather(ctx.volume)
+            if material.corrected:
+                B = ops.correction_matrix(pairs, ctx.w_v, ctx.n0_w)
+                ctx.scale = ops.central_scales(pairs, B)
+
+
+def _predict(ctx):
+    """``u* = u^n + dt sum(a)`` over the effects' accelerations; the force criterion may
+    shorten ``dt`` (``ctx.dt``). Returns the summed acceleration."""
+    config, state = ctx.config, ctx.state
+    for e in config.effects:
+        with jax.named_scope(type(e).__name__):
+            a_e = e.acceleration(ctx)
+            if a_e is not None:
+                ctx.accelerations[e] = a_e
+    a = _sum(ctx.accelerations.values(), state.velocity)
+    dt = ctx.dt
+    if config.force_cfl:
+        # force criterion dt <= C sqrt(l0/|a|) (Monaghan 1992): a strong initial jump
+        # (LeBlanc: P ratio 1e9, rho ratio 1e3) accelerates the light gas far faster than
+        # its own sound speed says
+        a_lim = a if ctx.pressure_force is None else a + ctx.pressure_force
+        a_max = jnp.max(jnp.where(ctx.moving, ops.safe_norm(a_lim), 0.0))
+        if config.freeze_dt:
+            a_max = jax.lax.stop_gradient(a_max)
+        dt = jnp.minimum(dt, config.force_cfl * jnp.sqrt(ops.step_bound(config.l0, a_max)))
+        ctx.dt = dt
+    ctx.u_star = jnp.where(ctx.moving[:, None], state.velocity + dt * a, state.velocity)
+    return a
+
+
+def _pressure_system(ctx, walls):
+    """The pressure equation ``(lap - kappa) p^{n+1} = div u*/dt - kappa p* + sources`` with
+    the effects' Dirichlet rows and (``Walls``) the wall rows. Returns
+    ``(system, dirichlet, active)``."""
+    config, material = ctx.config, ctx.config.material
+    p_star, u_star, dt, fixed, solid = ctx.p, ctx.u_star, ctx.dt, ctx.fixed, ctx.solid
+    dirichlet = jnp.zeros(ctx.n.shape, bool)
+    sources = []
+    for e in config.effects:
+        with jax.named_scope(type(e).__name__):
+            dmask = e.dirichlet(ctx)
+            if dmask is not None:
+                dirichlet = dirichlet | dmask
+            sources.append(e.pressure_source(ctx))
+    lap_coef = 2 * config.dim / (config.lam * config.n0_laplacian)
+    coupling = lap_coef * ctx.w_l * solid[:, None]
+    wall = config.get(Walls)
+    if walls:
+        # a wall's pressure is the fluid's, carried through its own row (Walls.couple)
+        coupling = wall.couple(ctx, coupling, dirichlet)
+        solid = solid * jnp.where(fixed, jnp.sum(coupling, -1) > 0, True)
+    kappa = material.kappa(ctx, p_star) * solid
+    div_u = wall.divergence(ctx, u_star) if walls else material.divergence(ctx, u_star)
+    rhs = kappa * p_star - div_u / dt + _sum(sources, p_star)
+    if walls:
+        wall_rhs = wall.wall_rows(ctx, coupling, kappa, p_star)
+        if wall_rhs is not None:
+            rhs = jnp.where(fixed, wall_rhs, rhs)
+    active = solid * (1.0 - dirichlet.astype(solid.dtype))
+    system = PressureSystem(
+        j=ctx.pairs.j, coupling=coupling, kappa=kappa, active=active, rhs=rhs * active
+    )
+    return system, dirichlet, active
+
+
+def _correct(ctx, p_new, dirichlet, active, walls):
+    """``u^{n+1}`` from the solved pressure (fixed particles keep their prescribed velocity),
+    then the effects' ``after_correction``. Returns ``(p_new, u_new)``."""
+    config, material, state = ctx.config, ctx.config.material, ctx.state
+    with jax.named_scope("correction"):
+        p_new = p_new * active
+        if walls and material.cutoff_radius > config.re_laplacian:
+            # a wall out of the Laplacian's reach of the fluid keeps its own pressure: the
+            # material's force kernel (the gas's 3.5 l0) still sees it, and a 0 there would
+            # pull the gas towards the wall
+            # (active == 0 and not Dirichlet: out of the solve, solid == 0)
+            idle = ctx.fixed & (active == 0) & (state.kind != DUMMY) & ~dirichlet
+            p_new = jnp.where(idle, ctx.p, p_new)
+        p_new = material.admissible(ctx, p_new)
+        u_new = material.correct(ctx, ctx.u_star, p_new)
+        u_new = jnp.where(ctx.moving[:, None], u_new, state.velocity)
+    for e in config.effects:
+        with jax.named_scope(type(e).__name__):
+            u_new = e.after_correction(ctx, u_new)
+    ctx.u_new = u_new
+    ctx.u_mid = 0.5 * (state.velocity + u_new)
+    return p_new, u_new
+
+
+def _advance(ctx, domain, p_new, u_new):
+    """The new state: the effects' heating, ``material.finish`` (density, pressure, energy),
+    ``x^{n+1} = x^n + dt u^{n+1}``, then the effects' ``update_state``."""
+    config, material, state, dt = ctx.config, ctx.config.material, ctx.state, ctx.dt
+    heat = []
+    for e in config.effects:
+        with jax.named_scope(type(e).__name__):
+            heat.append(e.heating(ctx))
+    with jax.named_scope(type(material).__name__):
+        rho_new, pressure, energy = material.finish(ctx, p_new, u_new, _sum(heat, ctx.p))
+    new = state.replace(
+        position=domain.wrap(state.position + dt * u_new),
+        velocity=u_new,
+        density=rho_new,
+        pressure=pressure,
+        energy=energy,
+        time=state.time + dt,
+    )
+    for e in config.effects:
+        with jax.named_scope(type(e).__name__):
+            new = e.update_state(ctx, new)
+    return new
+
+
 def make_step(config: Config, domain: Domain, traced: bool = False):
     """Build ``step(state, idx, params, dt) -> (state, StepInfo)`` for this configuration.
 
     ``idx`` is the ``(N, K)`` Dense neighbour index from :mod:`mpsas_jax.neighbors`. The step is
-    a pure function of arrays, safe under ``jit``, ``vmap`` and ``grad``. With ``traced=True``
-    (the pure rollout behind traced params) a pressure solve that does not converge, forward or
-    in the tangent and adjoint solves of differentiation, gives NaN (see
-    :func:`mpsas_jax.pressure.pcg`); the host driver instead checks the residuals itself.
+    a pure function of arrays, safe under ``jit``, ``vmap`` and ``grad``, made of named parts:
+    pair geometry, material fields, prediction, pressure system and solve, correction, and
+    the advance to the new state. With ``traced=True`` (the pure rollout behind traced params)
+    a pressure solve that does not converge, forward or in the tangent and adjoint solves of
+    differentiation, gives NaN (see :func:`mpsas_jax.pressure.pcg`); the host driver instead
+    checks the residuals itself.
     """
-    material = config.material
-    effects = config.effects
     walls = config.has(Walls)
-    l0 = config.l0
 
     def step(state: State, idx, params: Params, dt):
-        with jax.named_scope("pairs"):
-            pairs = build_pairs(state.position, idx, domain)
-            if walls:
-                fixed = state.kind != FLUID
-                solid = (state.kind != DUMMY).astype(state.position.dtype)
-                include = solid
-            else:
-                fixed = jnp.zeros(state.kind.shape, bool)
-                solid = jnp.ones(state.kind.shape, state.position.dtype)
-                include = None
-            w_n = ops.pair_weights(pairs, config.re_density * l0)
-            w_g = w_n if include is None else w_n * pairs.gather(include)
-            w_l = ops.pair_weights(pairs, config.re_laplacian * l0, include)
-            n = ops.number_density(w_n)
-        ctx = Context(
-            config=config,
-            params=params,
-            state=state,
-            pairs=pairs,
-            dt=dt,
-            w_n=w_n,
-            w_g=w_g,
-            w_l=w_l,
-            n=n,
-            fixed=fixed,
-            moving=~fixed,
-            solid=solid,
-            include=include,
-            n0_w=config.n0,
-        )
-        with jax.named_scope(type(material).__name__):
-            ctx.rho = material.density(ctx)
-            ctx.p = material.specific_pressure(ctx)
-            ctx.sound_speed = material.signal_speed(state.replace(density=ctx.rho), params)
-            if material.volume_weighted:
-                ctx.volume = state.mass / (ctx.rho * l0**config.dim)
-                ctx.n0_w = material.n0(config.dim)
-                ctx.w_r = material.pair_weights(ctx)
-                ctx.w_v = ctx.w_r * pairs.gather(ctx.volume)
-                if material.corrected:
-                    B = ops.correction_matrix(pairs, ctx.w_v, ctx.n0_w)
-                    ctx.scale = ops.central_scales(pairs, B)
-
-        # Prediction.
-        for e in effects:
-            with jax.named_scope(type(e).__name__):
-                a_e = e.acceleration(ctx)
-                if a_e is not None:
-                    ctx.accelerations[e] = a_e
-        a = _sum(ctx.accelerations.values(), state.velocity)
-        if config.force_cfl:
-            # force criterion dt <= C sqrt(l0/|a|) (Monaghan 1992): a strong initial jump
-            # (LeBlanc: P ratio 1e9, rho ratio 1e3) accelerates the light gas far faster than
-            # its own sound speed says
-            a_lim = a if ctx.pressure_force is None else a + ctx.pressure_force
-            a_max = jnp.max(jnp.where(ctx.moving, ops.safe_norm(a_lim), 0.0))
-            if config.freeze_dt:
-                a_max = jax.lax.stop_gradient(a_max)
-            dt = jnp.minimum(dt, config.force_cfl * jnp.sqrt(ops.step_bound(l0, a_max)))
-            ctx.dt = dt
-        u_star = jnp.where(ctx.moving[:, None], state.velocity + dt * a, state.velocity)
-        ctx.u_star = u_star
-        p_star = ctx.p
-
-        # Pressure equation.
+        ctx = _pair_context(config, domain, state, idx, params, dt, walls)
+        _material_fields(ctx)
+        a = _predict(ctx)
         with jax.named_scope("pressure_solve"):
-            dirichlet = jnp.zeros(n.shape, bool)
-            sources = []
-            for e in effects:
-                with jax.named_scope(type(e).__name__):
-                    dmask = e.dirichlet(ctx)
-                    if dmask is not None:
-                        dirichlet = dirichlet | dmask
-                    sources.append(e.pressure_source(ctx))
-            lap_coef = 2 * config.dim / (config.lam * config.n0_laplacian)
-            coupling = lap_coef * w_l * solid[:, None]
-            wall = config.get(Walls)
-            if walls:
-                # a wall's pressure is the fluid's, carried through its own row (Walls.couple)
-                coupling = wall.couple(ctx, coupling, dirichlet)
-                solid = solid * jnp.where(fixed, jnp.sum(coupling, -1) > 0, True)
-            kappa = material.kappa(ctx, p_star) * solid
-            div_u = wall.divergence(ctx, u_star) if walls else material.divergence(ctx, u_star)
-            rhs = kappa * p_star - div_u / dt + _sum(sources, p_star)
-            if walls:
-                wall_rhs = wall.wall_rows(ctx, coupling, kappa, p_star)
-                if wall_rhs is not None:
-                    rhs = jnp.where(fixed, wall_rhs, rhs)
-            active = solid * (1.0 - dirichlet.astype(solid.dtype))
-            system = PressureSystem(
-                j=pairs.j, coupling=coupling, kappa=kappa, active=active, rhs=rhs * active
-            )
+            system, dirichlet, active = _pressure_system(ctx, walls)
             p_new, residual, iterations = solve(
                 system,
                 ctx.p,
-                tol=config.tolerance(rhs.dtype),
+                tol=config.tolerance(system.rhs.dtype),
                 maxiter=config.cg_maxiter,
                 check=config.cg_check if traced else None,
             )
-
-        # Correction and advection. Fixed particles keep their (prescribed) velocity.
-        with jax.named_scope("correction"):
-            p_new = p_new * active
-            if walls and material.cutoff_radius > config.re_laplacian:
-                # a wall out of the Laplacian's reach of the fluid keeps its own pressure: the
-                # material's force kernel (the gas's 3.5 l0) still sees it, and a 0 there would
-                # pull the gas towards the wall
-                idle = fixed & (solid == 0) & (state.kind != DUMMY) & ~dirichlet
-                p_new = jnp.where(idle, p_star, p_new)
-            p_new = material.admissible(ctx, p_new)
-            u_new = material.correct(ctx, u_star, p_new)
-            u_new = jnp.where(ctx.moving[:, None], u_new, state.velocity)
-        for e in effects:
-            with jax.named_scope(type(e).__name__):
-                u_new = e.after_correction(ctx, u_new)
-        ctx.u_new = u_new
-        ctx.u_mid = 0.5 * (state.velocity + u_new)
-        heat = []
-        for e in effects:
-            with jax.named_scope(type(e).__name__):
-                heat.append(e.heating(ctx))
-        with jax.named_scope(type(material).__name__):
-            rho_new, pressure, energy = material.finish(ctx, p_new, u_new, _sum(heat, ctx.p))
-        new = state.replace(
-            position=domain.wrap(state.position + dt * u_new),
-            velocity=u_new,
-            density=rho_new,
-            pressure=pressure,
-            energy=energy,
-            time=state.time + dt,
-        )
-        for e in effects:
-            with jax.named_scope(type(e).__name__):
-                new = e.update_state(ctx, new)
+        p_new, u_new = _correct(ctx, p_new, dirichlet, active, walls)
+        new = _advance(ctx, domain, p_new, u_new)
         return new, StepInfo(
-            dt=dt,
+            dt=ctx.dt,
             cg_residual=residual,
             cg_iterations=iterations,
             nonfinite_prediction=first_nonfinite(a),

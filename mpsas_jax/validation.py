@@ -1,4 +1,4 @@
-"""Validation measures against exact solutions and experiments (``../shared/METHOD.md`` section 6).
+"""Validation measures against exact solutions and experiments (``docs/validation.md``).
 
 * shock tubes: L1 errors of density, velocity and pressure against the exact Riemann solution,
   shock and contact positions, overshoot behind the shock;
@@ -101,7 +101,7 @@ def dam_break_front(state_or_frame, scene, min_neighbours: int = 0) -> float:
     scene's ``reference.front_offset`` (the outermost particle's distance from the column face at
     the start: ``dx/4`` on the hexagonal lattice, ``l0/2`` on the square one).
 
-    ``min_neighbours = 0`` is METHOD.md's measure (every fluid particle counts, so one droplet
+    ``min_neighbours = 0`` is the standard measure (every fluid particle counts, so one droplet
     thrown ahead sets the front). With ``min_neighbours = k`` only particles with at least ``k``
     fluid neighbours within ``2.1 l0`` count: the leading edge of the connected water body (a
     particle inside a continuous film one particle thick has 4), closer to what a photograph
@@ -140,7 +140,7 @@ def dam_break_front(state_or_frame, scene, min_neighbours: int = 0) -> float:
 def dam_break_front_errors(frames, scene) -> dict:
     """Both front measures of a run's frames against Martin & Moyce (1952).
 
-    Returns ``times`` and ``fronts`` (METHOD.md's measure, :func:`dam_break_front`), and
+    Returns ``times`` and ``fronts`` (the largest-x measure, :func:`dam_break_front`), and
     ``front_deviation`` / ``front_signed_deviation`` (of that measure) and
     ``front_deviation_connected`` (the connected water, ``min_neighbours = 4``), each the
     :func:`front_deviation` of the series, plus its ``points``.

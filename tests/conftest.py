@@ -27,15 +27,11 @@ def tol_for(dtype, f64, f32):
 
 @pytest.fixture(autouse=True, scope="module")
 def _release_compiled_programs():
-    """Drop the compiled programs of each test module when it ends: the suite compiles a few
-    hundred, and holding all of them exhausts the memory of a 24 GiB machine (LLVM then fails
-    to allocate)."""
+    """Drop JAX's own caches of compiled programs when each test module ends: the suite
+    compiles a few hundred, and holding all of them exhausts the memory of a 24 GiB machine
+    (LLVM then fails to allocate). The package's compiled chunks stay: their cache is bounded
+    (``mpsas_jax.caches``), and later modules reuse them."""
     yield
-    import importlib
-
-    # the modules (the package re-exports a function named simulate)
-    importlib.import_module("mpsas_jax.simulate")._CHUNKS.clear()
-    importlib.import_module("mpsas_jax.differentiable")._PLANS.clear()
     jax.clear_caches()
 
 

@@ -55,3 +55,13 @@ def brute(points, re, n0, lam, phi=None, u=None, stabilise=False):
         du = u[None, :, :] - u[:, None, :]
         out["div"] = (d / n0) * (coef * (du * rij).sum(-1)).sum(1)
     return out
+
+
+def params_of(effects, **values):
+    """The params of ``effects`` with those of ``values`` that the effects use (a test builds
+    one scene with and without a term from the same values)."""
+    import mpsas_jax as m
+    from mpsas_jax.state import params_for
+
+    used = params_for(effects).names()
+    return m.Params(**{k: v for k, v in values.items() if k in used}).astype(np.float64)

@@ -1,4 +1,4 @@
-"""Sound speed of the MPS-AS split: c^2 = gamma P / rho (../shared/METHOD.md section 2)."""
+"""Sound speed of the MPS-AS split: c^2 = gamma P / rho (docs/method.md)."""
 
 import numpy as np
 import pytest
@@ -27,7 +27,7 @@ def standing_wave(material, nx=64, ny=12, amp=1e-3, cfl=0.25, hexagonal=True):
         np.zeros(n, np.int32),
     )
     cfg = m.Config(dim=2, l0=l0, effects=(material,), cfl=cfl, dt_max=1.0)
-    params = m.Params(gravity=(0.0, 0.0), gamma=g).astype(np.float64)
+    params = m.Params(gamma=g).astype(np.float64)
     dom = m.Domain(box=(1.0, ny * dy), periodic=(True, True))
     return Scene(name="wave", config=cfg, domain=dom, params=params, state=st, t_end=1.0)
 
@@ -80,10 +80,10 @@ def test_sound_speed_default_scheme(nx):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known defect (README, Status and limits): on a square lattice the conservative symmetric "
+    reason="known defect (docs/limitations.md): on a square lattice the conservative symmetric "
     "pressure force adds the zeroth-order term 2 P_i sum_j v_j s_i r_ij w/r^2 on top of the "
-    "continuity density's response (measured c = 1.039 at 64 per wavelength, 1.078 at 128, "
-    "where the square lattice also shears away); the shock tube therefore uses a hexagonal "
+    "continuity density's response (measured c = 1.039 at 64 per wavelength; at 128 the square "
+    "lattice shears away, transverse speed 0.13, experiments/shock_tubes.json); the shock tube therefore uses a hexagonal "
     "lattice",
 )
 def test_sound_speed_conservative_form_square_lattice():

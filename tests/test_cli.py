@@ -118,7 +118,7 @@ def test_vtu_output_reads_back(tmp_path):
 
 
 def test_progress_default_follows_the_environment(monkeypatch):
-    from mpsas_jax.simulate import interactive
+    from mpsas_jax.progress import interactive
 
     monkeypatch.setenv("MPSAS_PROGRESS", "1")
     assert interactive()

@@ -5,6 +5,7 @@ import jax.extend
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import params_of
 
 import mpsas_jax as m
 from mpsas_jax import effects as fx
@@ -28,7 +29,7 @@ def periodic_gas(effects, n=16, l0=1.0 / 16, velocity=None, gravity=(0.0, 0.0), 
         np.zeros(N, np.int32),
     )
     config = m.Config(dim=2, l0=l0, effects=tuple(effects), cfl=0.2, dt_max=1.0)
-    params = m.Params(gravity=gravity, viscosity=nu).astype(np.float64)
+    params = params_of(effects, gravity=gravity, viscosity=nu)
     dom = m.Domain(box=(n * l0, n * l0), periodic=(True, True))
     return Scene(
         name="periodic_gas", config=config, domain=dom, params=params, state=state, t_end=0.1
@@ -105,7 +106,7 @@ def test_viscosity_damps_shear_wave():
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known defect (README, Status and limits): the conservative symmetric pressure force feeds internal "
+    reason="known defect (docs/limitations.md): the conservative symmetric pressure force feeds internal "
     "energy into an inviscid shear wave (kinetic energy +2.4% by t = 0.1 at radius 3.5 l0)",
 )
 def test_conservative_gas_shear_energy():

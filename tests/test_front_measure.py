@@ -1,4 +1,4 @@
-"""The dam-break front measures: the METHOD.md front (largest x) and the connected front."""
+"""The dam-break front measures: the largest-x front and the connected front."""
 
 import types
 
@@ -19,7 +19,9 @@ def test_connected_front_ignores_a_droplet_and_matches_brute_force():
     frame = types.SimpleNamespace(position=x, kind=np.zeros(len(x), int))
     off = sc.reference.front_offset  # dx/4 on the default hexagonal lattice
     assert np.isclose(off, 0.25 * sc.reference.a / 10)
-    assert np.isclose(dam_break_front(frame, sc), 40 * l0 + off)  # METHOD.md: the droplet counts
+    assert np.isclose(
+        dam_break_front(frame, sc), 40 * l0 + off
+    )  # the largest-x measure: the droplet counts
     d = np.sqrt(((x[:, None] - x[None]) ** 2).sum(-1))
     nb = ((d < 2.1 * l0) & (d > 0)).sum(1)
     for k in (2, 4, 6):

@@ -38,7 +38,7 @@ def gaussian_bump(nx=128, ny=12, amp=1e-2):
     config = m.Config(
         dim=2, l0=l0, effects=(fx.IdealGas(), fx.HeatConduction()), cfl=0.25, dt_max=1.0
     )
-    params = m.Params(gravity=(0.0, 0.0), gamma=g, conductivity=CHI * rho, heat_capacity=1.0)
+    params = m.Params(gamma=g, conductivity=CHI * rho, heat_capacity=1.0)
     dom = m.Domain(box=(1.0, ny * l0), periodic=(True, True))
     return Scene(
         name="gaussian_bump",

@@ -5,7 +5,7 @@ import pytest
 
 from mpsas_jax import lattice_constants, weight
 
-# ../shared/METHOD.md table 1 (checked numerically there), four decimals
+# the lattice-constant table of docs/method.md (Koshizuka's values), four decimals
 TABLE = [
     (2, 2.1, 6.5397, 1.3884, 12),
     (2, 3.1, 18.9764, 2.4485, 28),

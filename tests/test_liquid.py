@@ -52,7 +52,7 @@ def test_hydrostatic_tank_stays_at_rest(tank_run):
     steps): the mean relative error -0.83%, the worst step 2.66%, the standard deviation over
     [0.5, 1] s 0.18% of rho g H; bounds 1.5x those. The largest speed is 0.0517 sqrt(gH); its
     bound, 0.062, is 1.2x that (a 20% slip fails). That it is above 0.05 at all is the tank's
-    known noise growth (README, limits), which sampling every step shows (frames every 0.05 s
+    known noise growth (docs/limitations.md), which sampling every step shows (frames every 0.05 s
     gave 0.037): the strict xfail below holds the 0.05 target."""
     scene, r = tank_run
     ref = scene.reference
@@ -78,7 +78,7 @@ def test_hydrostatic_tank_stays_at_rest(tank_run):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known defect (README, Status and limits): particle-scale noise grows in the resting "
+    reason="known defect (docs/limitations.md): particle-scale noise grows in the resting "
     "tank from about 1 s; sampled at every step the largest speed within the first second is "
     "0.0517 sqrt(gH)",
 )
@@ -153,7 +153,7 @@ def test_hydrostatic_tank_ten_seconds_without_drift(long_tank_run):
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="known defect (README, Status and limits): particle-scale noise grows under the "
+    reason="known defect (docs/limitations.md): particle-scale noise grows under the "
     "hydrostatic pressure from about 1 s (it starts in the top rows, strongest at the walls) "
     "and saturates near 0.2-0.35 sqrt(gH); the free-surface flags then flip for 1-5 particles "
     "a step, and the bottom pressure oscillates about its undrifted mean with a standard "
@@ -298,14 +298,13 @@ def test_floor_wall_pressure_follows_the_hydrostatic_head(neumann):
     downwards by ``rho g`` per unit depth, as the water's does (``Walls(neumann=True)``). The
     fluid's own equation in the wall rows (``neumann=False``) gives the deeper layers too low a
     pressure, which is how the walls used to pull the resting water into the corners."""
-    import dataclasses
 
     scene = m.scenes.hydrostatic()
     effects = tuple(
         m.effects.Walls(neumann=neumann) if isinstance(e, m.effects.Walls) else e
         for e in scene.config.effects
     )
-    scene = dataclasses.replace(scene, config=dataclasses.replace(scene.config, effects=effects))
+    scene = scene.replace(config=scene.config.replace(effects=effects))
     dt = scene.config.dt_max
     st = m.simulate(scene, dt).state
     x = np.asarray(st.position)

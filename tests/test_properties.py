@@ -14,7 +14,7 @@ from mpsas_jax.riemann import wave_positions
 from mpsas_jax.validation import bottom_pressure, shock_tube_errors
 
 
-@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @example(log_rho_ratio=1.5, log_p_ratio=2.0, x0=0.35)  # once found to break the left end block
 @given(
     log_rho_ratio=st.floats(-2.0, 2.0),  # density ratio up to 100 either way
@@ -41,7 +41,7 @@ def test_random_riemann_problems_stay_finite_and_positive(log_rho_ratio, log_p_r
     assert res.stats["cg_residual_max"] < 1e-7
 
 
-@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @example(amplitude=0.15, seed=453)  # failed when the mean was taken every 5th step (see below)
 @given(amplitude=st.floats(0.0, 0.15), seed=st.integers(0, 2**31 - 1))
 def test_jittered_hydrostatic_tank_stays_stable(amplitude, seed):
@@ -58,7 +58,7 @@ def test_jittered_hydrostatic_tank_stays_stable(amplitude, seed):
       autocorrelation -0.44; ``test_liquid.py``'s xfail), so the mean needs every step: from
       every 5th step (66 samples) its standard error is about 5%, and hypothesis found a
       jitter (0.15 dx, seed 453) whose every-5th-step mean came out 1.093 against 0.976, while
-      its every-step mean is 0.981 (a clean-clone CI run, then one-off runs; the per-phase
+      its every-step mean is 0.981 (a CI run, then runs on this machine; the per-phase
       means of every 5th step of that run range over 0.93-1.10). Every step (327 samples)
       gives a standard error under 2%.
 

@@ -50,8 +50,8 @@ def test_sod_conserves_mass_and_energy(sod):
 def test_sod_l1_density_converges_up_to_the_default_resolution(sod):
     """L1(rho) falls from 25 to 50 to 100 particles along the tube, with a fitted log-log order
     of at least 0.6 (measured 0.0289/0.0172/0.0112, order 0.68). Above the default resolution
-    the error stalls (0.0151 at 200, experiments/shock_tubes.py): the compressed and expanded
-    gas leaves the 1D lattice (README, limits), an open defect this test does not cover."""
+    the error stalls (0.0103 at 200, experiments/shock_tubes.json): the compressed and expanded
+    gas leaves the 1D lattice (docs/limitations.md), an open defect this test does not cover."""
     scene100, result100 = sod
     l1 = {}
     for res in (25, 50):

@@ -31,8 +31,46 @@ def test_simulate_checks_params_structure():
     scene = m.scenes.shock_tube(resolution=20)
     with pytest.raises(ValueError, match="must be a mpsas_jax.Params"):
         m.simulate(scene, 0.01, params={"av_alpha": 1.0})
+    with pytest.raises(ValueError, match="gamma must have shape"):
+        m.simulate(scene, 0.01, params=scene.params.replace(gamma=np.ones(2)))
+    tank = m.scenes.hydrostatic(resolution=6)
     with pytest.raises(ValueError, match="gravity must have shape"):
-        m.simulate(scene, 0.01, params=scene.params.replace(gravity=np.zeros(3)))
+        m.simulate(tank, 0.01, params=tank.params.replace(gravity=np.zeros(3)))
+    # the params of another scene: named what is missing and what is not used
+    with pytest.raises(ValueError, match=r"do not match the scene's effects: missing \['av_alpha'"):
+        m.simulate(scene, 0.01, params=tank.params)
+
+
+def test_params_are_those_of_the_scene_effects():
+    """A scene carries exactly the parameters its effects declare, so jax.grad returns those;
+    any other name is a clear error that lists the valid ones."""
+    gas = m.scenes.shock_tube(resolution=20)
+    assert gas.params.names() == [
+        "av_alpha", "av_alpha_min", "av_beta", "av_conductivity", "av_decay", "gamma"
+    ]  # fmt: skip
+    dam = m.scenes.dam_break(resolution=8)
+    assert dam.params.names() == [
+        "gravity", "relaxation", "rest_density", "restitution", "sound_speed", "viscosity"
+    ]  # fmt: skip
+    with pytest.raises(ValueError, match=r"valid names are \['av_alpha'"):
+        gas.params.replace(viscosity=1.0)
+    with pytest.raises(AttributeError, match="do not use it; its parameters are"):
+        _ = gas.params.gravity
+    grads = jax.grad(lambda p: p.gamma * p.av_alpha)(gas.params)
+    assert grads.names() == gas.params.names()
+    # another set of effects, other parameters: those of a removed term go with it
+    kept = tuple(e for e in dam.config.effects if not isinstance(e, m.effects.Viscosity))
+    dry = dam.replace(config=dam.config.replace(effects=kept))
+    assert "viscosity" not in dry.params and float(dry.params.sound_speed) == 1500.0
+    with pytest.raises(ValueError, match=r"\['gamma'\] are not used by the effects"):
+        m.scenes.Scene(
+            name="x",
+            config=dam.config,
+            domain=dam.domain,
+            params=m.Params(gamma=1.4),
+            state=dam.state,
+            t_end=1.0,
+        )
 
 
 def test_scenes_available_and_unknown():

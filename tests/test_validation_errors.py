@@ -78,8 +78,8 @@ def test_simulate_inputs():
         m.simulate(sc, 0.0)
     with pytest.raises(ValueError, match="params must be a mpsas_jax.Params"):
         m.simulate(sc, 0.01, params={"av_alpha": 1.0})
-    with pytest.raises(ValueError, match="params.gravity must have shape"):
-        m.simulate(sc, 0.01, params=sc.params.replace(gravity=(0.0, 0.0, 1.0)))
+    with pytest.raises(ValueError, match="params.av_beta must have shape"):
+        m.simulate(sc, 0.01, params=sc.params.replace(av_beta=(0.0, 0.0, 1.0)))
     with pytest.raises(ValueError, match="unknown parameter name.*valid names"):
         sc.params.replace(alpha=1.0)
     with pytest.raises(ValueError, match="on_cg_failure"):

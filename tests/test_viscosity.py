@@ -7,6 +7,7 @@ Laplacian's alone. Run for one e-folding time ``1/(nu k^2)``.
 
 import numpy as np
 import pytest
+from helpers import params_of
 
 import mpsas_jax as m
 from mpsas_jax import effects as fx
@@ -30,7 +31,7 @@ def shear_wave(effects, n=32, nu=1e-2, amp=1e-3):
         np.zeros(size, np.int32),
     )
     config = m.Config(dim=2, l0=l0, effects=tuple(effects), dt_max=1e-2)
-    params = m.Params(gravity=(0.0, 0.0), viscosity=nu).astype(np.float64)
+    params = params_of(effects, viscosity=nu)
     domain = m.Domain(box=(1.0, 1.0), periodic=(True, True))
     scene = Scene(
         name="shear_wave", config=config, domain=domain, params=params, state=state, t_end=1.0

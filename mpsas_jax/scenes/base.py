@@ -9,7 +9,7 @@ import numpy as np
 
 from ..config import Config
 from ..neighbors import Domain
-from ..state import DUMMY, FLUID, WALL, Params, State
+from ..state import DUMMY, FLUID, WALL, Params, State, params_for
 
 __all__ = ["Scene", "make_state", "tank_lattice", "strip_lattice", "check_flag"]
 
@@ -23,7 +23,10 @@ class Scene:
       name: scene name (as listed by :func:`mpsas_jax.scenes.available`).
       config: static :class:`~mpsas_jax.config.Config` (effects, radii, tolerances).
       domain: the box and its periodic axes.
-      params: default traced :class:`~mpsas_jax.state.Params`.
+      params: default traced :class:`~mpsas_jax.state.Params`: exactly the parameters the
+        effects of ``config`` declare (missing ones take the effects' defaults; a name no
+        effect uses is a ``ValueError``). ``scene.replace(config=...)`` with other effects
+        keeps the values of the parameters still used.
       state: initial :class:`~mpsas_jax.state.State`.
       t_end: conventional end time (used when ``simulate`` is given none, and by the CLI).
       reference: scene-specific reference data (a ``RiemannProblem``, a dam-break or
@@ -43,18 +46,29 @@ class Scene:
     def replace(self, **changes) -> Scene:
         """A copy with fields replaced; names of ``Params`` fields update ``params`` instead."""
         fields = {f.name for f in dataclasses.fields(self)}
-        pnames = set(Params.names())
+        pnames = set(self.params.names())
         pchanges = {k: changes.pop(k) for k in list(changes) if k in pnames and k not in fields}
         unknown = set(changes) - fields
         if unknown:
             raise ValueError(
                 f"unknown Scene field(s) {sorted(unknown)}; valid names are {sorted(fields)} "
-                f"and the parameter names {Params.names()}"
+                f"and the parameter names {self.params.names()}"
             )
+        if "config" in changes and "params" not in changes:
+            # other effects, other parameters: keep the values of those still used
+            used = params_for(changes["config"].effects).names()
+            kept = {k: v for k, v in self.params.items() if k in used}
+            changes["params"] = Params(**kept)
         new = dataclasses.replace(self, **changes)
         if pchanges:
             new = dataclasses.replace(new, params=new.params.replace(**pchanges))
         return new
+
+    def __post_init__(self):
+        # the params of exactly the scene's effects: their defaults, the given values, and an
+        # error for a name no effect uses
+        params = params_for(self.config.effects, self.params, f"scene {self.name!r}")
+        object.__setattr__(self, "params", params)
 
     @property
     def num_particles(self) -> int:

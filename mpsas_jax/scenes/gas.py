@@ -33,7 +33,7 @@ def shock_tube(
 
     Particles sit on a hexagonal lattice (rows ``dy = dx sqrt(3)/2`` apart, odd rows shifted by
     ``dx/2``) of spacing ``dx = (x_max - x_min)/resolution`` along the tube, with equal spacing
-    on both sides and per-particle mass ``m = rho dx dy`` (METHOD.md section 4, option i); the
+    on both sides and per-particle mass ``m = rho dx dy`` (``docs/method.md``); the
     kernel unit is ``l0 = sqrt(dx dy)``, the square lattice of the same particle volume. The
     density follows the particles (continuity). The strip is ``rows`` particles high and
     periodic across. The hexagonal lattice is the default because the conservative pressure
@@ -66,18 +66,7 @@ def shock_tube(
         t_end=float(0.2 if t_end is None else t_end),
         name=name,
     )
-    if not (isinstance(resolution, (int, np.integer)) and resolution > 0):
-        raise ValueError(f"resolution must be an integer > 0, got {resolution!r}")
-    if not (isinstance(rows, (int, np.integer)) and rows >= 1):
-        raise ValueError(f"rows must be an integer >= 1, got {rows!r}")
-    if prob.t_end <= 0:
-        raise ValueError(f"t_end must be > 0, got {prob.t_end}")
-    hexagonal = check_flag("hexagonal", hexagonal)
-    if hexagonal and rows % 2:
-        raise ValueError(
-            f"rows must be even for a hexagonal lattice (periodic across), got {rows}; "
-            "pass an even number or hexagonal=False"
-        )
+    hexagonal = _check_tube(prob, resolution, rows, hexagonal)
     x_min, x_max = prob.x_range
     dx = (x_max - x_min) / resolution  # spacing along the tube
     # Inflow: gas moving into the tube must already be there (upstream of x_min / x_max), so
@@ -95,6 +84,54 @@ def shock_tube(
         (n_gas + 2 * wall_layers) * rows, config, what=f"shock_tube(resolution={resolution})"
     )
     # the lattice only after the memory check: a too-fine request must fail before allocating
+    state, domain = _tube_particles(prob, resolution, rows, hexagonal, wall_layers, ext_l, ext_r)
+    params = Params(gamma=float(gamma)).astype(np.float64)
+    return Scene(
+        name="shock_tube",
+        config=config,
+        domain=domain,
+        params=params,
+        state=state,
+        t_end=prob.t_end,
+        reference=prob,
+        options=dict(
+            left=list(map(float, left)),
+            right=list(map(float, right)),
+            gamma=float(gamma),
+            x0=float(x0),
+            x_range=list(map(float, x_range)),
+            resolution=int(resolution),
+            rows=int(rows),
+            hexagonal=bool(hexagonal),
+        ),
+    )
+
+
+def _check_tube(prob, resolution, rows, hexagonal) -> bool:
+    """Validate the tube's sizes; returns ``hexagonal`` as a bool."""
+    if not (isinstance(resolution, (int, np.integer)) and resolution > 0):
+        raise ValueError(f"resolution must be an integer > 0, got {resolution!r}")
+    if not (isinstance(rows, (int, np.integer)) and rows >= 1):
+        raise ValueError(f"rows must be an integer >= 1, got {rows!r}")
+    if prob.t_end <= 0:
+        raise ValueError(f"t_end must be > 0, got {prob.t_end}")
+    hexagonal = check_flag("hexagonal", hexagonal)
+    if hexagonal and rows % 2:
+        raise ValueError(
+            f"rows must be even for a hexagonal lattice (periodic across), got {rows}; "
+            "pass an even number or hexagonal=False"
+        )
+    return hexagonal
+
+
+def _tube_particles(prob, resolution, rows, hexagonal, wall_layers, ext_l, ext_r):
+    """The strip's particles (gas, inflow and the end blocks) and the box that holds them
+    until ``t_end``: ``(state, domain)``."""
+    x_min = prob.x_range[0]
+    dx = (prob.x_range[1] - x_min) / resolution
+    dy = dx * np.sqrt(3.0) / 2.0 if hexagonal else dx
+    n_gas = resolution + ext_l + ext_r
+    gamma = prob.gamma
     i = np.arange(n_gas + 2 * wall_layers) - wall_layers - ext_l
     pos, ii, _ = strip_lattice(i, rows, dx, hexagonal)
     pos[:, 0] += x_min
@@ -118,28 +155,7 @@ def shock_tube(
         rows * dy,
     )
     domain = Domain(box=box, periodic=(False, True), lower=lower)
-
-    params = Params(gravity=(0.0, 0.0), gamma=float(gamma)).astype(np.float64)
-    state = make_state(pos, vel, rho, p, energy, mass, kind)
-    return Scene(
-        name="shock_tube",
-        config=config,
-        domain=domain,
-        params=params,
-        state=state,
-        t_end=prob.t_end,
-        reference=prob,
-        options=dict(
-            left=list(map(float, left)),
-            right=list(map(float, right)),
-            gamma=float(gamma),
-            x0=float(x0),
-            x_range=list(map(float, x_range)),
-            resolution=int(resolution),
-            rows=int(rows),
-            hexagonal=bool(hexagonal),
-        ),
-    )
+    return make_state(pos, vel, rho, p, energy, mass, kind), domain
 
 
 def shock_tube_for(problem, resolution: int = 100, **options) -> Scene:

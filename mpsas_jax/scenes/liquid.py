@@ -10,7 +10,7 @@ from .. import effects as fx
 from ..config import Config
 from ..neighbors import Domain
 from ..resources import check_memory
-from ..state import Params
+from ..state import Params, params_for
 from .base import Scene, check_flag, lattice_rows, make_state, tank_lattice
 
 __all__ = ["dam_break", "hydrostatic", "DamBreakReference", "HydrostaticReference"]
@@ -47,6 +47,15 @@ class HydrostaticReference:
     depth: float
     g: float
     rho: float
+
+
+def _liquid_params(config, g, viscosity):
+    """The liquid scenes' params: gravity ``(0, -g)``, and ``viscosity`` where the scene has
+    the term (``viscosity > 0``); the rest are the effects' defaults."""
+    given = dict(gravity=(0.0, -g))
+    if config.has(fx.Viscosity):
+        given["viscosity"] = viscosity
+    return params_for(config.effects, Params(**given)).astype(np.float64)
 
 
 def _liquid_config(l0, dt_max, viscosity_on=True, hexagonal=True):
@@ -188,7 +197,7 @@ def dam_break(
         config,
         what=f"dam_break(resolution={resolution})",
     )
-    params = Params(gravity=(0.0, -g), viscosity=viscosity).astype(np.float64)
+    params = _liquid_params(config, g, viscosity)
     t_end = 6.0 / np.sqrt(2 * g / a) if t_end is None else float(t_end)
     _check_positive("t_end", t_end)
     ref = DamBreakReference(
@@ -248,7 +257,7 @@ def hydrostatic(
         config,
         what=f"hydrostatic(resolution={resolution})",
     )
-    params = Params(gravity=(0.0, -g), viscosity=viscosity).astype(np.float64)
+    params = _liquid_params(config, g, viscosity)
     ref = HydrostaticReference(width=w_tank, depth=depth, g=g, rho=float(params.rest_density))
     opts = dict(
         width=width,

@@ -1,0 +1,71 @@
+"""Physics terms a scene is composed of.
+
+Each effect is a frozen (hashable) dataclass; its fields are *static* options, and the values a
+user may differentiate come from :class:`mpsas_jax.state.Params`. The step
+(:mod:`mpsas_jax.step`) calls the hooks of exactly the effects in ``Config.effects``, so the code
+of an absent effect is never traced. Hooks that an effect does not override contribute nothing.
+
+Hooks (``ctx`` is the per-step :class:`mpsas_jax.step.Context`):
+
+* ``acceleration(ctx)``: explicit term of the prediction ``u* = u^n + dt a``, ``(N, d)``.
+* ``heating(ctx)``: specific heating rate ``de/dt`` (gas), ``(N,)``, evaluated after the
+  correction (``ctx.u_mid`` is the mid-step velocity, so pairwise work terms conserve energy).
+* ``pressure_source(ctx)``: extra right-hand side of the pressure equation, ``(N,)``.
+* ``dirichlet(ctx)``: particles held at ``p = 0`` (free surface), ``(N,)`` bool.
+* ``after_correction(ctx, u)``: velocity fix after the projection (collisions), ``(N, d)``.
+* ``update_state(ctx, new)``: advance fields the effect owns (the switch's ``alpha``).
+* ``max_dt(config, state, params)``: a step bound the effect needs (explicit diffusion).
+
+Materials (exactly one per scene) also give the density, the MPS-AS pressure variable
+``p = P/rho``, the compressibility diagonal ``kappa`` and the explicit signal speed for the CFL
+limit.
+"""
+
+from .base import Effect as Effect
+from .base import Material as Material
+from .boundaries import Collisions as Collisions
+from .boundaries import FreeSurface as FreeSurface
+from .boundaries import Walls as Walls
+from .forces import ArtificialViscosity as ArtificialViscosity
+from .forces import Gravity as Gravity
+from .forces import Viscosity as Viscosity
+from .heat import ArtificialConductivity as ArtificialConductivity
+from .heat import HeatConduction as HeatConduction
+from .materials import IdealGas as IdealGas
+from .materials import Liquid as Liquid
+from .pairs import _pair_factor as _pair_factor
+
+__all__ = [
+    "Effect",
+    "Material",
+    "IdealGas",
+    "Liquid",
+    "Gravity",
+    "Viscosity",
+    "ArtificialViscosity",
+    "ArtificialConductivity",
+    "HeatConduction",
+    "FreeSurface",
+    "Walls",
+    "Collisions",
+    "available_effects",
+]
+
+
+def available_effects() -> dict:
+    """Name -> class of every effect a scene may list."""
+    return {
+        c.__name__: c
+        for c in (
+            IdealGas,
+            Liquid,
+            Gravity,
+            Viscosity,
+            ArtificialViscosity,
+            ArtificialConductivity,
+            HeatConduction,
+            FreeSurface,
+            Walls,
+            Collisions,
+        )
+    }

@@ -1,0 +1,127 @@
+"""Forces: effects that add an acceleration to the prediction."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from types import MappingProxyType
+from typing import Any, ClassVar
+
+import jax.numpy as jnp
+
+from .. import operators as ops
+from .base import Effect
+from .pairs import _pair_factor, _pair_geometry
+
+__all__ = ["Gravity", "Viscosity", "ArtificialViscosity"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Gravity(Effect):
+    """Body force ``a = g`` (``params.gravity``, shape ``(d,)``)."""
+
+    params: ClassVar[Mapping[str, Any]] = MappingProxyType({"gravity": (0.0, -9.81)})
+
+    def acceleration(self, ctx):
+        g = jnp.asarray(ctx.params.gravity, ctx.state.velocity.dtype)
+        return jnp.broadcast_to(g, ctx.state.velocity.shape)
+
+
+@dataclasses.dataclass(frozen=True)
+class Viscosity(Effect):
+    """Viscous term ``nu lap u`` with the MPS Laplacian (``Params.viscosity`` is ``nu``).
+
+    Fixed wall particles (velocity 0) give a no-slip wall.
+    """
+
+    params: ClassVar[Mapping[str, Any]] = MappingProxyType({"viscosity": 0.0})
+
+    def acceleration(self, ctx):
+        c = ctx.config
+        lap = ops.laplacian(ctx.pairs, ctx.w_l, ctx.state.velocity, c.n0_laplacian, c.lam)
+        return ctx.params.viscosity * lap
+
+    def max_dt(self, config, state, params):
+        """Explicit diffusion limit ``dt <= viscous_number l0^2 / nu``."""
+        return ops.step_bound(config.viscous_number * config.l0**2, params.viscosity)
+
+
+@dataclasses.dataclass(frozen=True)
+class ArtificialViscosity(Effect):
+    """Monaghan (1992) artificial viscosity in MPS gradient form, with the Morris & Monaghan
+    (1997) switch.
+
+    ``q_ij = -alpha_ij cbar mu_ij + beta_ij mu_ij^2`` for approaching pairs
+    (``u_ij . r_ij < 0``), with ``mu_ij = h u_ij . r_ij / (r_ij^2 + 0.01 h^2)``,
+    ``h = smoothing * l0`` and ``cbar`` the mean sound speed. It acts as the pairwise repulsion
+    ``a_i = -(d/n0) sum_j f_ij q_ij (x_j - x_i) w_ij / r_ij^2`` with ``f_ij`` the volume (gas) or
+    mass pair factor of ``_pair_factor`` (antisymmetric in ``m_i a_i``), and heats by
+    ``de_i/dt = (d/(2 n0)) sum_j f_ij q_ij (u_i - u_j)_mid . (x_j - x_i) w_ij / r_ij^2`` with the
+    mid-step velocities, so that the kinetic energy it removes is the heat it adds, exactly.
+
+    Switch (``switch=True``): each particle carries ``alpha_i`` (``State.alpha``), with
+    ``D alpha/Dt = -(alpha - alpha_min)/tau + max(-div u, 0) (alpha_max - alpha)``,
+    ``tau = h/(decay c_i)``, integrated implicitly (unconditionally stable);
+    ``alpha_ij = (alpha_i + alpha_j)/2`` and ``beta_ij = beta alpha_ij/alpha_max``. Params:
+    ``av_alpha`` (``alpha_max``, or the constant ``alpha`` without switch), ``av_beta``,
+    ``av_alpha_min``, ``av_decay``; all traced.
+    """
+
+    params: ClassVar[Mapping[str, Any]] = MappingProxyType(
+        {"av_alpha": 0.90, "av_beta": 2.04, "av_alpha_min": 0.065, "av_decay": 0.110}
+    )
+
+    smoothing: float = 1.0
+    switch: bool = True
+
+    def _coefficients(self, ctx):
+        pr = ctx.params
+        if not self.switch:
+            return pr.av_alpha, pr.av_beta
+        a = jnp.clip(ctx.state.alpha, pr.av_alpha_min, pr.av_alpha)
+        a_ij = 0.5 * (a[:, None] + ctx.pairs.gather(a))
+        return a_ij, pr.av_beta * a_ij / pr.av_alpha
+
+    def _q(self, ctx):
+        """``(f_ij q_ij w_ij / r_ij^2, s_ij r_ij)``, once a step (force and heating share it)."""
+        return ctx.cached(("av_q", self), lambda: self._q_of(ctx))
+
+    def _q_of(self, ctx):
+        st = ctx.state
+        h = self.smoothing * ctx.config.l0
+        uij = st.velocity[:, None, :] - ctx.pairs.gather(st.velocity)  # u_i - u_j
+        xij = -ctx.pairs.rij  # x_i - x_j
+        ux = jnp.sum(uij * xij, -1)
+        mu = h * ux / (ctx.pairs.r2 + 0.01 * h * h)
+        c = ctx.sound_speed
+        cbar = 0.5 * (c[:, None] + ctx.pairs.gather(c))
+        alpha, beta = self._coefficients(ctx)
+        q = jnp.where(ux < 0, -alpha * cbar * mu + beta * mu * mu, 0.0)
+        w = ctx.w_g if ctx.w_r is None else ctx.w_r
+        pos = w > 0
+        coef = jnp.where(pos, w / jnp.where(pos, ctx.pairs.r2, 1.0), 0.0)
+        qc = q * _pair_factor(ctx) * coef
+        return qc, _pair_geometry(ctx)
+
+    def acceleration(self, ctx):
+        qc, g = self._q(ctx)
+        return -jnp.einsum("nk,nkd->nd", qc, g)
+
+    def heating(self, ctx):
+        qc, g = self._q(ctx)
+        vij = ctx.u_mid[:, None, :] - ctx.pairs.gather(ctx.u_mid)  # (u_i - u_j)_mid
+        return 0.5 * jnp.sum(qc * jnp.sum(vij * g, -1), -1)
+
+    def update_state(self, ctx, new):
+        if not self.switch:
+            return new
+        pr, dt = ctx.params, ctx.dt
+        h = self.smoothing * ctx.config.l0
+        div = ctx.config.material.divergence(ctx, new.velocity)
+        source = jnp.maximum(-div, 0.0)
+        inv_tau = pr.av_decay * ctx.sound_speed / h
+        a = ctx.state.alpha
+        a_new = (a + dt * (pr.av_alpha_min * inv_tau + source * pr.av_alpha)) / (
+            1.0 + dt * (inv_tau + source)
+        )
+        return new.replace(alpha=jnp.where(ctx.moving, a_new, a))

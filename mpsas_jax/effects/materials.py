@@ -1,0 +1,239 @@
+"""Materials: the equation of state and the compressibility term (exactly one per scene)."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from types import MappingProxyType
+from typing import Any, ClassVar
+
+import jax.numpy as jnp
+
+from .. import operators as ops
+from ..kernel import lattice_constants, weight
+from .base import Material
+
+__all__ = ["IdealGas", "Liquid"]
+
+
+@dataclasses.dataclass(frozen=True)
+class IdealGas(Material):
+    """Ideal gas ``P = (gamma - 1) rho e`` (Arai & Koshizuka, MPS-AS), in conservative form.
+
+    Density follows the particles by the continuity equation ``D rho/Dt = -rho div u``
+    (``rho^{n+1} = rho^n exp(-dt <div u^{n+1}>)``, positive by construction); the per-particle
+    volume ``V_i = m_i/rho_i`` enters every operator as the factor ``v_j = V_j/l0^d`` on the
+    neighbour's weight (``w^v_ij = w_ij v_j``), so that a contact (a density jump at uniform
+    pressure, hence at smooth volume) carries no spurious force.
+
+    The MPS-AS split of the pressure force ``-(1/rho) grad P = -grad p - (p/rho) grad rho``
+    (``p = P/rho = (gamma-1) e``) is kept, with each part in a pairwise form:
+
+    * prediction (explicit): ``-(p/rho) grad rho`` discretised as
+      ``F(rho p^n) + <grad p^n>``, where ``F(Pi)_i = -(1/rho_i) <grad Pi>^s_i`` is the symmetric
+      (momentum-conserving) pressure force and ``<grad>`` the MPS gradient (both with ``w^v``);
+      in the continuum this is exactly ``-(p/rho) grad rho``;
+    * pressure equation (implicit, the seed's Helmholtz form):
+      ``(lap - kappa) p^{n+1} = div u*/dt - kappa p*``, ``kappa = 1/(dt^2 (gamma-1) p*)``;
+    * correction: ``u^{n+1} = u* - dt [F(rho p^n) + <grad p^n>] + dt F(rho p^{n+1})``, i.e. the
+      whole step applies ``F(rho^n p^{n+1}) = -grad p^{n+1} - (p^{n+1}/rho) grad rho^n`` in
+      conservative form (the implicit ``-grad p`` of the seed's correction, with the explicit
+      density part at the new pressure);
+    * energy: ``e^{n+1} = e^n - dt p^{n+1} <div u_mid> + dt sum(heating)`` with
+      ``u_mid = (u^n + u^{n+1})/2``. The work term uses the divergence that is the adjoint of
+      ``F``, so with the pairwise heating terms total energy is conserved to round-off
+      (strong shocks need a conservative energy update; ``docs/method.md``).
+
+    Linearised, the explicit ``grad rho`` part and the implicit ``(gamma-1) p`` part together
+    carry sound at ``c^2 = gamma P / rho`` (tests/test_acoustics.py).
+
+    Attributes:
+      p_floor: the floor of ``p*`` in ``kappa``, relative to ``max(p*)`` (keeps the operator
+        definite).
+      e_floor: floor of the specific energy after the update, relative to ``max(e)`` (only a
+        near-vacuum cell ever reaches it; it is the one place energy is not conserved).
+      answering_walls: fixed particles (the end blocks of a shock tube) take the Shepard
+        average of the pressure of the gas within the kernel after every step, at their own
+        fixed density and volume (``e_w = P_w/((gamma - 1) rho_w)``), so that a closed end
+        answers the gas against it like a mirror. With False they keep their initial state;
+        LeBlanc's light gas (P = 1e-10 initially) then heats and pushes against a block still
+        at 1e-10 until a particle crosses it.
+      continuity: evolve the density by the continuity equation (True, default) or sum it as
+        ``rho_i = sum_j m_j w_ij / (n0 l0^d)`` (False). The number density over-counts a 1D
+        compression by ``re sum(1/r)/(2 n0)`` (1.42 at ``re = 2.1 l0``), so summation density
+        carries sound 14% too fast; it is kept for comparison.
+    """
+
+    params: ClassVar[Mapping[str, Any]] = MappingProxyType({"gamma": 1.4})
+
+    p_floor: float = 1e-10
+    e_floor: float = 1e-12
+    continuity: bool = True
+    corrected: bool = True
+    conservative: bool = True
+    radius: float = 3.5
+    answering_walls: bool = True
+    adaptive: bool = False
+    max_radius: float = 4.5
+    stabilised_gradient = False
+    volume_weighted = True
+
+    @property
+    def cutoff_radius(self) -> float:
+        return self.max_radius if self.adaptive else self.radius
+
+    def n0(self, dim) -> float:
+        """Lattice number density of the gas's kernel (normalises the uncorrected operators)."""
+        return lattice_constants(dim, self.radius)[0]
+
+    def pair_weights(self, ctx):
+        """The gas's own kernel ``w(r_ij; re)``: ``re = radius l0`` (default 3.5 l0: a gas
+        expanded 2.35x along the tube, as behind Sod's rarefaction, keeps a neighbour each side;
+        at 2.1 l0 it has none and the corrected operators turn unstable), or with
+        ``adaptive=True`` ``re_ij = (re_i + re_j)/2``,
+        ``re_i = min(radius (m_i/rho_i)^(1/d), max_radius l0)`` (``docs/method.md``)."""
+        c = ctx.config
+        if self.adaptive:
+            spacing = (ctx.state.mass / ctx.rho) ** (1.0 / c.dim)
+            re_i = jnp.minimum(self.radius * spacing, self.max_radius * c.l0)
+            re = 0.5 * (re_i[:, None] + ctx.pairs.gather(re_i))
+        else:
+            re = self.radius * c.l0
+        w = jnp.where(ctx.pairs.valid, weight(ctx.pairs.r2, re), 0.0)
+        return w if ctx.include is None else w * ctx.pairs.gather(ctx.include)
+
+    def density(self, ctx):
+        if self.continuity:
+            return ctx.state.density
+        l0d = ctx.config.l0**ctx.config.dim
+        return jnp.sum(ctx.w_n * ctx.pairs.gather(ctx.state.mass), -1) / (ctx.config.n0 * l0d)
+
+    def specific_pressure(self, ctx):
+        return (ctx.params.gamma - 1.0) * ctx.state.energy
+
+    @staticmethod
+    def _geometry(ctx):
+        """The gas's gradient geometry (volume-weighted weights, central scales), once a step."""
+        return ctx.cached(
+            "gas_geometry",
+            lambda: ops.gradient_geometry(ctx.pairs, ctx.w_v, ctx.n0_w, scale=ctx.scale),
+        )
+
+    def _force(self, ctx, big_p):
+        """``F(Pi)_i = -(1/rho_i) (d/n0) sum_j v_j (Pi_i + Pi_j) r_ij w_ij / r_ij^2``."""
+        g = self._geometry(ctx)
+        if self.conservative:
+            sg = ops.symmetric_gradient_from_geometry(ctx.pairs, g, big_p)
+        else:
+            sg = ops.gradient_from_geometry(ctx.pairs, g, big_p)
+        return -sg / ctx.rho[:, None]
+
+    def acceleration(self, ctx):
+        grad_p = ops.gradient_from_geometry(ctx.pairs, self._geometry(ctx), ctx.p)
+        force = self._force(ctx, ctx.rho * ctx.p)
+        ctx.pressure_force = force  # the whole -grad P/rho at t^n, for the force step limit
+        return force + grad_p
+
+    def kappa(self, ctx, p_star):
+        floor = self.p_floor * jnp.max(p_star)
+        return 1.0 / (ctx.dt**2 * (ctx.params.gamma - 1.0) * jnp.maximum(p_star, floor))
+
+    def divergence(self, ctx, u):
+        # the same field is asked for more than once a step (u^{n+1}: the continuity density
+        # and the viscosity switch); the memo keeps u itself, so its id cannot be reused
+        key = ("gas_divergence", id(u))
+        hit = ctx.memo.get(key)
+        if hit is None or hit[0] is not u:
+            hit = (u, ops.divergence_from_geometry(ctx.pairs, self._geometry(ctx), u))
+            ctx.memo[key] = hit
+        return hit[1]
+
+    def signal_speed(self, state, params):
+        rho = jnp.maximum(state.density, jnp.finfo(state.density.dtype).tiny)
+        return jnp.sqrt(jnp.maximum(params.gamma * state.pressure / rho, 0.0))
+
+    def admissible(self, ctx, p_new):
+        """The pressure used in the correction: ``p >= 0``."""
+        return jnp.maximum(p_new, 0.0)
+
+    def correct(self, ctx, u_star, p_new):
+        explicit = ctx.accelerations[self]
+        return u_star + ctx.dt * (self._force(ctx, ctx.rho * p_new) - explicit)
+
+    def finish(self, ctx, p_new, u_new, heat):
+        st, dt = ctx.state, ctx.dt
+        u_mid = 0.5 * (st.velocity + u_new)
+        de = -p_new * self.divergence(ctx, u_mid) + heat
+        floor = self.e_floor * jnp.max(st.energy)
+        energy = jnp.where(ctx.moving, jnp.maximum(st.energy + dt * de, floor), st.energy)
+        if self.continuity:
+            div = self.divergence(ctx, u_new)
+            rho = jnp.where(ctx.moving, ctx.rho * jnp.exp(-dt * div), ctx.rho)
+        else:
+            rho = ctx.rho
+        gm1 = ctx.params.gamma - 1.0
+        if self.answering_walls:
+            energy = self._wall_energy(ctx, rho, energy)
+        return rho, gm1 * rho * energy, energy
+
+    def _wall_energy(self, ctx, rho, energy):
+        """Fixed (wall) particles take the Shepard average of the gas pressure around them,
+        ``P_w = sum_f w_wf P_f / sum_f w_wf`` over moving neighbours ``f`` (the gas's own kernel),
+        at their own (fixed) density and volume: ``e_w = P_w / ((gamma - 1) rho_w)``. A wall out
+        of reach of the gas keeps its state."""
+        gm1 = ctx.params.gamma - 1.0
+        w = ctx.w_r * ctx.pairs.gather(ctx.moving.astype(rho.dtype))
+        big_p = gm1 * rho * energy
+        den = jnp.sum(w, -1)
+        ok = ctx.fixed & (den > 0)
+        p_w = jnp.sum(w * ctx.pairs.gather(big_p), -1) / jnp.where(ok, den, 1.0)
+        return jnp.where(ok, p_w / (gm1 * rho), energy)
+
+
+@dataclasses.dataclass(frozen=True)
+class Liquid(Material):
+    """Liquid of density ``rho0`` and sound speed ``c``: the c -> inf limit of MPS-AS.
+
+    The pressure equation for ``p = P/rho0`` is
+    ``(lap - 1/(c^2 dt^2)) p = div u*/dt - p*/(c^2 dt^2) - gamma_r (n - n0)/(n0 dt^2)``
+    (C-CUP form, Yabe & Wang 1991, with the mixed source of Tanaka & Masunaga 2010). Negative
+    pressures are clipped to 0 after the solve, and the projection uses the stabilised gradient.
+
+    Attributes:
+      clip_negative: clip ``p < 0`` after the solve (standard MPS practice).
+    """
+
+    params: ClassVar[Mapping[str, Any]] = MappingProxyType(
+        {"sound_speed": 1500.0, "rest_density": 1000.0, "relaxation": 0.05}
+    )
+
+    clip_negative: bool = True
+    stabilised_gradient = True
+
+    def density(self, ctx):
+        return jnp.full(ctx.n.shape, ctx.params.rest_density, ctx.n.dtype)
+
+    def specific_pressure(self, ctx):
+        return ctx.state.pressure / ctx.params.rest_density
+
+    def kappa(self, ctx, p_star):
+        return jnp.full(p_star.shape, 1.0, p_star.dtype) / (ctx.dt * ctx.params.sound_speed) ** 2
+
+    def pressure_source(self, ctx):
+        """``gamma_r (n* - n0)/(n0 dt^2)`` with ``n*`` the number density at the predicted
+        positions ``x* = x^n + dt u*`` (evaluated on the same pair table)."""
+        c = ctx.config
+        _, r2 = ctx.pairs.advanced(ctx.u_star, ctx.dt)
+        w_star = jnp.where(ctx.pairs.valid, weight(r2, c.re_density * c.l0), 0.0)
+        n_star = jnp.sum(w_star, -1)
+        return ctx.params.relaxation * (n_star - c.n0) / (c.n0 * ctx.dt**2)
+
+    def signal_speed(self, state, params):
+        return jnp.zeros_like(state.density)
+
+    def admissible(self, ctx, p_new):
+        """The pressure used in the correction: negative values clipped to 0 if asked."""
+        return jnp.maximum(p_new, 0.0) if self.clip_negative else p_new
+
+    def finish(self, ctx, p_new, u_new, heat):
+        return ctx.rho, ctx.params.rest_density * p_new, jnp.zeros_like(p_new)
