@@ -35,6 +35,31 @@ def _release_compiled_programs():
     jax.clear_caches()
 
 
+# Test files in order of their measured serial time (seconds, 2-core CPU), the longest first:
+# the two workers of ``pytest -n 2 --dist loadfile`` take files in this order, so that no long
+# file starts last while the other worker idles. Files not listed run after these.
+_FILE_SECONDS = {
+    "test_differentiable.py": 330,
+    "test_liquid.py": 190,
+    "test_notebooks.py": 150,
+    "test_shock_tube.py": 130,
+    "test_properties.py": 90,
+    "test_cli.py": 85,
+    "test_sweep.py": 60,
+    "test_neighbors.py": 60,
+    "test_checkpoint.py": 55,
+    "test_pressure.py": 40,
+    "test_operators.py": 40,
+    "test_acoustics.py": 30,
+    "test_effects.py": 30,
+    "test_extending.py": 25,
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    items.sort(key=lambda item: -_FILE_SECONDS.get(item.path.name, 0))  # stable within a file
+
+
 # Compilation time per test, reported at the end of the run (``pytest -s`` or the terminal
 # summary): on a 2-core CPU compilation is a large share of the suite's time, and this says
 # which tests pay it.
