@@ -87,13 +87,11 @@ def _allocate_batch(search, positions, minimum: int = 0):
 
 
 def _accumulate(stats, out, worst):
-    """Add one chunk's per-step diagnostics to ``stats``; returns the steps it took (an int,
-    or one per member in a sweep)."""
+    """Add one chunk's per-step diagnostics (CG, neighbour list, step sizes) to ``stats``."""
     info = out.info
     dts = np.asarray(info.dt)
     moved = dts > 0
     its = np.where(moved, np.asarray(info.cg_iterations), 0)
-    taken = np.sum(moved, axis=-1)
     stats["cg_residual_max"] = max(stats["cg_residual_max"], worst)
     total = its.sum(-1)
     stats["cg_iterations"] += total if np.ndim(total) else int(total)
@@ -104,7 +102,6 @@ def _accumulate(stats, out, worst):
     if moved.any():
         stats["dt_min"] = min(stats["dt_min"], float(dts[moved].min()))
         stats["dt_max"] = max(stats["dt_max"], float(dts.max()))
-    return taken
 
 
 class HostLoop:
