@@ -1,9 +1,20 @@
 import os
+import shutil
+import tempfile
 
-import jax
-import numpy as np
-import pytest
-from hypothesis import settings
+# One persistent compilation cache for the whole run, in a fresh temporary folder: the two
+# xdist workers and the subprocesses (CLI runs, notebook kernels) inherit it from the
+# environment, so a program compiled in one process (the default Sod chunk, say) is read back
+# in the others instead of compiled again. Nothing outlives the run. A cache given in the
+# environment is used as it is.
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="mpsas-jax-tests-")
+    os.environ["MPSAS_TESTS_OWN_CACHE"] = os.environ["JAX_COMPILATION_CACHE_DIR"]
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from hypothesis import settings  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
@@ -96,3 +107,9 @@ def pytest_terminal_summary(terminalreporter):
     top = sorted(_COMPILE["per_test"].items(), key=lambda kv: -kv[1])[:15]
     for nodeid, secs in top:
         tr.write_line(f"{secs:7.1f} s  {nodeid}")
+
+
+def pytest_unconfigure(config):
+    own = os.environ.get("MPSAS_TESTS_OWN_CACHE")
+    if own and "PYTEST_XDIST_WORKER" not in os.environ:  # the controller removes it, last
+        shutil.rmtree(own, ignore_errors=True)

@@ -1,7 +1,10 @@
 """No recompilation between chunks, or between runs of scenes of the same shape.
 
-XLA compilations are counted with JAX's public monitoring hook (the backend-compile duration
-event), so the test sees every compile, including ones outside :mod:`mpsas_jax`'s own cache.
+XLA compilations are counted with JAX's public monitoring hooks (the backend-compile duration
+event), so the test sees every compile, including ones outside :mod:`mpsas_jax`'s own cache. A
+program read back from the persistent compilation cache (the test run shares one between its
+processes, ``tests/conftest.py``) counts too: it was looked up because no compiled program in
+memory served the call.
 """
 
 import jax
@@ -18,7 +21,13 @@ def _listener(name, duration, **kwargs):
         _EVENTS.append(name)
 
 
+def _hit_listener(name, **kwargs):
+    if _RECORDING[0] and name == "/jax/compilation_cache/cache_hits":
+        _EVENTS.append(name)
+
+
 jax.monitoring.register_event_duration_secs_listener(_listener)
+jax.monitoring.register_event_listener(_hit_listener)
 
 
 def _compiles(fn):
