@@ -13,13 +13,22 @@ With ``w_ij = w(|r_ij|)`` from :func:`mpsas_jax.kernel.weight` and ``d`` the dim
 * divergence       ``<div u>_i = (d/n0) sum_j (u_j - u_i) . r_ij w_ij / |r_ij|^2``
 * Laplacian        ``<lap phi>_i = (2d/(lambda n0)) sum_j (phi_j - phi_i) w_ij``
 
-Every operator takes the weights ``w`` ``(N, K)`` precomputed by :func:`pair_weights`, so that the
-step evaluates each kernel radius once and shares it among operators. A per-particle factor
-``include`` (``(N,)``; 0/1 masks or relative volumes ``V_j/V0``) multiplies each neighbour's
-weight: dummy particles are left out of the gradient and Laplacian this way.
+The weights ``w`` ``(N, K)`` come from :func:`pair_weights`, once per kernel radius and step. A
+per-particle factor ``include`` (``(N,)``; 0/1 masks or relative volumes ``V_j/V0``) multiplies
+each neighbour's weight: dummy particles are left out of the gradient and Laplacian this way.
+
+The first-derivative operators form one family over a :class:`PairGeometry`, the pair vectors
+``g_ij = s_i r_ij w_ij / |r_ij|^2`` (``s_i = d/n0``, or the central-correction scalar): a step
+builds the geometry of its weights once and applies the gradient, the symmetric gradient and
+the divergence to it; under reverse-mode AD their cotangents meet on ``g`` before the one
+transpose of the weight and distance arithmetic. The functions :func:`gradient`,
+:func:`symmetric_gradient` and :func:`divergence` build the geometry and apply it in one call.
 """
 
 from __future__ import annotations
+
+import dataclasses
+from typing import Any
 
 import jax.numpy as jnp
 
@@ -31,6 +40,8 @@ __all__ = [
     "step_bound",
     "unit",
     "pair_weights",
+    "pair_coefficients",
+    "PairGeometry",
     "correction_matrix",
     "central_scales",
     "number_density",
@@ -38,10 +49,6 @@ __all__ = [
     "symmetric_gradient",
     "divergence",
     "laplacian",
-    "gradient_geometry",
-    "gradient_from_geometry",
-    "symmetric_gradient_from_geometry",
-    "divergence_from_geometry",
 ]
 
 
@@ -53,7 +60,9 @@ def pair_weights(pairs: Pairs, re, include=None):
     return w
 
 
-def _w_over_r2(pairs: Pairs, w):
+def pair_coefficients(pairs: Pairs, w):
+    """``w_ij / |r_ij|^2`` ``(N, K)``, 0 where ``w_ij = 0`` (the pair factor of every
+    first-derivative operator, the moment matrix and the pairwise artificial terms)."""
     pos = w > 0
     return jnp.where(pos, w / jnp.where(pos, pairs.r2, 1.0), 0.0)
 
@@ -96,7 +105,7 @@ def correction_matrix(pairs: Pairs, w, n0):
     is (near) singular (too few neighbours) fall back to ``(d/n0) I``.
     """
     d = pairs.rij.shape[-1]
-    c = _w_over_r2(pairs, w)
+    c = pair_coefficients(pairs, w)
     # elementwise products, not einsum: XLA's CPU dot_general with these tiny contractions is
     # slower, forward and (twice as much) in its transpose
     r = pairs.rij
@@ -125,84 +134,72 @@ def central_scales(pairs: Pairs, B):
     return s_i, s_j
 
 
-def _scales(scale, c, d, n0):
-    """``(c s_i, c s_j)`` for the pair coefficients ``c`` (plain MPS: ``s = d/n0``)."""
-    if scale is None:
-        return (d / n0) * c, (d / n0) * c
-    return c * scale[0], c * scale[1]
+@dataclasses.dataclass(frozen=True)
+class PairGeometry:
+    """The pair vectors of the first-derivative operators for one set of weights ``w``:
+    ``g_i = s_i r_ij w_ij / |r_ij|^2`` and ``g_j = s_j r_ij w_ij / |r_ij|^2`` ``(N, K, d)``, with
+    ``s = d/n0`` (plain MPS, then ``g_j = g_i``) or the pair scalars of :func:`central_scales`.
 
-
-def gradient_geometry(pairs: Pairs, w, n0, scale=None):
-    """Pair vectors ``(g_i, g_j)`` ``(N, K, d)``: ``g_i = s_i r_ij w_ij / |r_ij|^2`` (and ``s_j``
-    for ``g_j``; ``s = d/n0`` without ``scale``).
-
-    Every first-derivative operator below is a sum over ``k`` of these vectors times neighbour
-    differences. A step that applies several of them with the same weights computes the
-    geometry once (``*_from_geometry``): the values are the same, and under reverse-mode AD the
-    cotangents of all of them meet on ``g`` before the one transpose of the weight and
-    distance arithmetic, instead of each operator transposing its own copy.
+    * ``gradient(phi)``: ``sum_j (phi_j - phi_hat_i) g_i``;
+    * ``symmetric_gradient(phi)``: ``sum_j (phi_i g_i + phi_j g_j)``;
+    * ``divergence(u)``: ``sum_j (u_j - u_i) . g_i``.
     """
-    d = pairs.rij.shape[-1]
-    ci, cj = _scales(scale, _w_over_r2(pairs, w), d, n0)
-    gi = ci[..., None] * pairs.rij
-    gj = gi if scale is None else cj[..., None] * pairs.rij
-    return gi, gj
 
+    pairs: Pairs
+    g_i: Any
+    g_j: Any
+    active: Any  # (N, K) bool: w_ij > 0 (the neighbours the stabilised gradient looks at)
 
-def gradient_from_geometry(pairs: Pairs, geometry, phi):
-    """:func:`gradient` (not stabilised) from :func:`gradient_geometry`."""
-    phi_j = pairs.gather(phi)
-    return jnp.sum((phi_j - phi[:, None])[..., None] * geometry[0], axis=1)
+    @classmethod
+    def of(cls, pairs: Pairs, w, n0, scale=None) -> PairGeometry:
+        """The geometry of weights ``w`` ``(N, K)``, normalised by ``d/n0`` or ``scale``."""
+        d = pairs.rij.shape[-1]
+        c = pair_coefficients(pairs, w)
+        if scale is None:
+            g_i = ((d / n0) * c)[..., None] * pairs.rij
+            g_j = g_i
+        else:
+            g_i = (c * scale[0])[..., None] * pairs.rij
+            g_j = (c * scale[1])[..., None] * pairs.rij
+        return cls(pairs=pairs, g_i=g_i, g_j=g_j, active=w > 0)
 
+    def gradient(self, phi, *, stabilise: bool = False):
+        """MPS gradient ``(N, d)`` of the scalar ``phi`` ``(N,)``; ``stabilise``: ``phi_hat_i =
+        min(phi_i, min_j phi_j)`` over the neighbours (keeps pressure forces repulsive)."""
+        phi_j = self.pairs.gather(phi)
+        phi_hat = phi
+        if stabilise:
+            big = jnp.asarray(jnp.inf, phi.dtype)
+            phi_hat = jnp.minimum(phi, jnp.min(jnp.where(self.active, phi_j, big), axis=-1))
+        return jnp.sum((phi_j - phi_hat[:, None])[..., None] * self.g_i, axis=1)
 
-def symmetric_gradient_from_geometry(pairs: Pairs, geometry, phi):
-    """:func:`symmetric_gradient` from :func:`gradient_geometry`."""
-    gi, gj = geometry
-    return jnp.sum(phi[:, None, None] * gi + pairs.gather(phi)[..., None] * gj, axis=1)
+    def symmetric_gradient(self, phi):
+        """``sum_j (phi_i g_i + phi_j g_j)`` ``(N, d)``: on a perfect lattice the plain gradient;
+        unlike it, ``m_i``-weighted sums over a pair cancel exactly when ``w`` carries symmetric
+        volume factors (``V_i V_j`` form)."""
+        phi_j = self.pairs.gather(phi)
+        return jnp.sum(phi[:, None, None] * self.g_i + phi_j[..., None] * self.g_j, axis=1)
 
-
-def divergence_from_geometry(pairs: Pairs, geometry, u):
-    """:func:`divergence` from :func:`gradient_geometry`."""
-    du = pairs.gather(u) - u[:, None, :]
-    return jnp.sum(du * geometry[0], axis=(1, 2))
+    def divergence(self, u):
+        """MPS divergence ``(N,)`` of the vector field ``u`` ``(N, d)`` (with central scales the
+        adjoint of :meth:`symmetric_gradient`)."""
+        du = self.pairs.gather(u) - u[:, None, :]
+        return jnp.sum(du * self.g_i, axis=(1, 2))
 
 
 def gradient(pairs: Pairs, w, phi, n0, *, stabilise: bool = False, scale=None):
-    """MPS gradient ``(N, d)`` of the scalar ``phi`` ``(N,)``; see the module docstring.
-
-    ``scale`` (pair scalars from :func:`central_scales`) replaces the factor ``d/n0``.
-    """
-    d = pairs.rij.shape[-1]
-    phi_j = pairs.gather(phi)
-    if stabilise:
-        big = jnp.asarray(jnp.inf, phi.dtype)
-        phi_hat = jnp.minimum(phi, jnp.min(jnp.where(w > 0, phi_j, big), axis=-1))
-    else:
-        phi_hat = phi
-    ci, _ = _scales(scale, _w_over_r2(pairs, w), d, n0)
-    return jnp.einsum("nk,nkd->nd", ci * (phi_j - phi_hat[:, None]), pairs.rij)
+    """MPS gradient ``(N, d)`` of ``phi`` ``(N,)``: :meth:`PairGeometry.gradient` of ``w``."""
+    return PairGeometry.of(pairs, w, n0, scale).gradient(phi, stabilise=stabilise)
 
 
 def symmetric_gradient(pairs: Pairs, w, phi, n0, scale=None):
-    """``sum_j (phi_i s_i + phi_j s_j) r_ij w_ij / |r_ij|^2`` ``(N, d)`` (``s = d/n0``
-    without ``scale``); see the module docstring.
-
-    On a perfect lattice it equals the plain gradient; unlike it, ``m_i``-weighted sums over a
-    pair cancel exactly when ``w`` carries symmetric volume factors (``V_i V_j`` form).
-    """
-    d = pairs.rij.shape[-1]
-    ci, cj = _scales(scale, _w_over_r2(pairs, w), d, n0)
-    c = ci * phi[:, None] + cj * pairs.gather(phi)
-    return jnp.einsum("nk,nkd->nd", c, pairs.rij)
+    """:meth:`PairGeometry.symmetric_gradient` of the weights ``w``."""
+    return PairGeometry.of(pairs, w, n0, scale).symmetric_gradient(phi)
 
 
 def divergence(pairs: Pairs, w, u, n0, scale=None):
-    """MPS divergence ``(N,)`` of the vector field ``u`` ``(N, d)``; with ``scale`` the factor
-    ``d/n0`` becomes the pair scalar ``s_i`` (the adjoint of :func:`symmetric_gradient`)."""
-    d = pairs.rij.shape[-1]
-    du = pairs.gather(u) - u[:, None, :]
-    ci, _ = _scales(scale, _w_over_r2(pairs, w), d, n0)
-    return jnp.sum(ci * jnp.sum(du * pairs.rij, -1), axis=-1)
+    """MPS divergence ``(N,)`` of ``u`` ``(N, d)``: :meth:`PairGeometry.divergence` of ``w``."""
+    return PairGeometry.of(pairs, w, n0, scale).divergence(u)
 
 
 def laplacian(pairs: Pairs, w, phi, n0, lam):

@@ -1,14 +1,17 @@
 """One MPS-AS time step, composed from the effects a scene declares.
 
-The step follows Arai & Koshizuka's MPS-AS split (``docs/method.md``):
+The step follows Arai & Koshizuka's MPS-AS split (``docs/method.md``). Each stage hands the
+next an immutable :class:`Context` with its results:
 
 1. pair table and kernel weights at ``x^n`` (each radius once, shared by every operator);
 2. material density ``rho``, pressure variable ``p = P/rho`` (and, for a volume-weighted material,
-   the volume factors, its own kernel weights and the central correction scales);
+   the volume factors, its own kernel weights and the central correction scales), the
+   material's operator geometry, the pair terms, and ``effect.prepare``;
 3. prediction ``u* = u^n + dt * sum(effect.acceleration)``, ``p* = p^n``; the force criterion
    ``dt <= force_cfl sqrt(l0/|a|)`` may shorten the step here;
 4. pressure equation ``(lap - kappa) p^{n+1} = div u*/dt - kappa p* + sources`` (matrix-free CG,
-   Dirichlet rows from ``effect.dirichlet``);
+   Dirichlet rows from ``effect.dirichlet``, boundary rules from ``effect.couplings``,
+   ``source_divergence``, ``boundary_rows`` and ``after_solve``);
 5. correction ``material.correct`` (``u* - dt grad p^{n+1}``; the gas applies its conservative
    pressure force instead), then ``effect.after_correction``;
 6. ``effect.heating`` with the mid-step velocity, ``material.finish`` (density, pressure,
@@ -21,6 +24,8 @@ lowered HLO are readable; an effect not in ``Config.effects`` is never traced.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
+from types import MappingProxyType
 from typing import Any
 
 import jax
@@ -29,6 +34,7 @@ import jax.numpy as jnp
 from . import operators as ops
 from .config import Config
 from .effects import Walls
+from .effects.pairs import pair_factor, pair_vectors
 from .neighbors import Domain, Pairs, build_pairs
 from .pressure import PressureSystem, solve
 from .state import DUMMY, FLUID, Params, State
@@ -36,19 +42,35 @@ from .state import DUMMY, FLUID, Params, State
 __all__ = ["Context", "StepInfo", "first_nonfinite", "make_step", "stable_dt"]
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(frozen=True)
 class Context:
-    """Everything a hook may read during one step (a trace-time container, not a pytree)."""
+    """What a hook may read during one step: an immutable view, built in stages (a trace-time
+    value, not a pytree). Each stage of the step returns a new context with its results
+    (``ctx.replace``); nothing a hook receives changes under it.
+
+    * pair stage (at ``x^n``): ``pairs``, the kernel weights ``w_n`` (density radius, all
+      particles), ``w_g`` (density radius, dummies excluded: gradient, divergence), ``w_l``
+      (Laplacian radius, dummies excluded), the number density ``n`` and the masks;
+    * material stage: ``rho``, ``p = P/rho``, ``sound_speed``; for a volume-weighted material
+      the volume factors ``volume = V_i/l0^d``, its own weights ``w_r`` and ``w_v = w_r v_j``,
+      their lattice density ``n0_w`` and (corrected materials) the central ``scale``; then the
+      material's operator ``geometry`` (:class:`~mpsas_jax.operators.PairGeometry`), the
+      symmetric pair vectors and pair factor of the pairwise artificial terms, and what each
+      effect prepared for the step (``prepared[effect]``, from ``Effect.prepare``);
+    * prediction: the step's ``dt`` (the force criterion may shorten it) and ``u_star``;
+    * correction: ``u_new``, ``u_mid = (u^n + u^{n+1})/2`` and ``div_u_new``, the material's
+      divergence of ``u^{n+1}``.
+    """
 
     config: Config
     params: Params
     state: State
     pairs: Pairs
     dt: Any
-    w_n: Any  # density-radius weights, all particles
-    w_g: Any  # density-radius weights, dummies excluded (gradient, divergence)
-    w_l: Any  # Laplacian-radius weights, dummies excluded
-    n: Any  # number density
+    w_n: Any
+    w_g: Any
+    w_l: Any
+    n: Any
     fixed: Any  # (N,) bool: particle does not move
     moving: Any  # (N,) bool
     solid: Any  # (N,) float: takes part in the pressure solve
@@ -56,24 +78,22 @@ class Context:
     rho: Any = None
     p: Any = None
     sound_speed: Any = None
-    volume: Any = None  # V_i / l0^d (volume-weighted materials)
-    n0_w: Any = None  # lattice number density of the material's own kernel
-    w_r: Any = None  # weights of the material's own (per-particle) radius, dummies excluded
-    w_v: Any = None  # w_r with the neighbour's volume factor V_j / l0^d
-    scale: Any = None  # pair scalars (s_i, s_j) of the central correction (corrected materials)
-    accelerations: dict = dataclasses.field(default_factory=dict)
-    pressure_force: Any = None  # explicit estimate of -grad P/rho (gas), for the force limit
+    volume: Any = None
+    n0_w: Any = None
+    w_r: Any = None
+    w_v: Any = None
+    scale: Any = None  # pair scalars (s_i, s_j) of the central correction
+    geometry: Any = None  # the material's operator geometry
+    pair_vectors: Any = None  # s_ij r_ij, symmetric in ij (pairwise artificial terms)
+    pair_factor: Any = None  # f_ij, with m_i f_ij symmetric (pairwise artificial terms)
+    prepared: Mapping = dataclasses.field(default_factory=lambda: MappingProxyType({}))
     u_star: Any = None
     u_new: Any = None
     u_mid: Any = None
-    memo: dict = dataclasses.field(default_factory=dict)
+    div_u_new: Any = None
 
-    def cached(self, key, fn):
-        """``fn()`` evaluated once per step under ``key`` (pair arrays that several hooks
-        share: computed once, and transposed once under reverse-mode AD)."""
-        if key not in self.memo:
-            self.memo[key] = fn()
-        return self.memo[key]
+    def replace(self, **changes) -> Context:
+        return dataclasses.replace(self, **changes)
 
 
 @jax.tree_util.register_dataclass
@@ -180,54 +200,67 @@ def _pair_context(config, domain, state, idx, params, dt, walls):
 
 
 def _material_fields(ctx):
-    """The material's density, pressure variable, signal speed and (volume-weighted materials)
-    volume factors, own kernel weights and central correction scales."""
+    """The material stage: density, pressure variable, signal speed and (volume-weighted
+    materials) volume factors, own kernel weights and central correction scales; then the
+    material's operator geometry, the pair terms and what each effect prepares."""
     config, material, state, pairs = ctx.config, ctx.config.material, ctx.state, ctx.pairs
     with jax.named_scope(type(material).__name__):
-        ctx.rho = material.density(ctx)
-        ctx.p = material.specific_pressure(ctx)
-        ctx.sound_speed = material.signal_speed(state.replace(density=ctx.rho), ctx.params)
+        ctx = ctx.replace(rho=material.density(ctx), p=material.specific_pressure(ctx))
+        ctx = ctx.replace(
+            sound_speed=material.signal_speed(state.replace(density=ctx.rho), ctx.params),
+            n0_w=config.n0,
+        )
         if material.volume_weighted:
-            ctx.volume = state.mass / (ctx.rho * config.l0**config.dim)
-            ctx.n0_w = material.n0(config.dim)
-            ctx.w_r = material.pair_weights(ctx)
-            ctx.w_v = ctx.w_r * pairs.gather(ctx.volume)
+            volume = state.mass / (ctx.rho * config.l0**config.dim)
+            ctx = ctx.replace(volume=volume, n0_w=material.n0(config.dim))
+            w_r = material.pair_weights(ctx)
+            ctx = ctx.replace(w_r=w_r, w_v=w_r * pairs.gather(volume))
             if material.corrected:
                 B = ops.correction_matrix(pairs, ctx.w_v, ctx.n0_w)
-                ctx.scale = ops.central_scales(pairs, B)
+                ctx = ctx.replace(scale=ops.central_scales(pairs, B))
+        ctx = ctx.replace(
+            geometry=material.geometry(ctx),
+            pair_vectors=pair_vectors(ctx),
+            pair_factor=pair_factor(ctx),
+        )
+    prepared = {}
+    for e in config.effects:
+        with jax.named_scope(type(e).__name__):
+            prepared[e] = e.prepare(ctx)
+    return ctx.replace(prepared=MappingProxyType(prepared))
 
 
 def _predict(ctx):
     """``u* = u^n + dt sum(a)`` over the effects' accelerations; the force criterion may
-    shorten ``dt`` (``ctx.dt``). Returns the summed acceleration."""
+    shorten ``dt``. Returns ``(ctx, a)``: the context with ``dt`` and ``u_star``, and the
+    summed acceleration."""
     config, state = ctx.config, ctx.state
+    terms = []
     for e in config.effects:
         with jax.named_scope(type(e).__name__):
-            a_e = e.acceleration(ctx)
-            if a_e is not None:
-                ctx.accelerations[e] = a_e
-    a = _sum(ctx.accelerations.values(), state.velocity)
+            terms.append(e.acceleration(ctx))
+    a = _sum(terms, state.velocity)
     dt = ctx.dt
     if config.force_cfl:
         # force criterion dt <= C sqrt(l0/|a|) (Monaghan 1992): a strong initial jump
         # (LeBlanc: P ratio 1e9, rho ratio 1e3) accelerates the light gas far faster than
         # its own sound speed says
-        a_lim = a if ctx.pressure_force is None else a + ctx.pressure_force
+        a_lim = config.material.limited_acceleration(ctx, a)
         a_max = jnp.max(jnp.where(ctx.moving, ops.safe_norm(a_lim), 0.0))
         if config.freeze_dt:
             a_max = jax.lax.stop_gradient(a_max)
         dt = jnp.minimum(dt, config.force_cfl * jnp.sqrt(ops.step_bound(config.l0, a_max)))
-        ctx.dt = dt
-    ctx.u_star = jnp.where(ctx.moving[:, None], state.velocity + dt * a, state.velocity)
-    return a
+    u_star = jnp.where(ctx.moving[:, None], state.velocity + dt * a, state.velocity)
+    return ctx.replace(dt=dt, u_star=u_star), a
 
 
-def _pressure_system(ctx, walls):
+def _pressure_system(ctx):
     """The pressure equation ``(lap - kappa) p^{n+1} = div u*/dt - kappa p* + sources`` with
-    the effects' Dirichlet rows and (``Walls``) the wall rows. Returns
+    the effects' Dirichlet rows and boundary rows (``Effect.couplings``,
+    ``Effect.source_divergence``, ``Effect.boundary_rows``). Returns
     ``(system, dirichlet, active)``."""
     config, material = ctx.config, ctx.config.material
-    p_star, u_star, dt, fixed, solid = ctx.p, ctx.u_star, ctx.dt, ctx.fixed, ctx.solid
+    p_star, u_star, dt, solid = ctx.p, ctx.u_star, ctx.dt, ctx.solid
     dirichlet = jnp.zeros(ctx.n.shape, bool)
     sources = []
     for e in config.effects:
@@ -238,18 +271,16 @@ def _pressure_system(ctx, walls):
             sources.append(e.pressure_source(ctx))
     lap_coef = 2 * config.dim / (config.lam * config.n0_laplacian)
     coupling = lap_coef * ctx.w_l * solid[:, None]
-    wall = config.get(Walls)
-    if walls:
-        # a wall's pressure is the fluid's, carried through its own row (Walls.couple)
-        coupling = wall.couple(ctx, coupling, dirichlet)
-        solid = solid * jnp.where(fixed, jnp.sum(coupling, -1) > 0, True)
+    for e in config.effects:
+        coupling, solid = e.couplings(ctx, coupling, solid, dirichlet)
     kappa = material.kappa(ctx, p_star) * solid
-    div_u = wall.divergence(ctx, u_star) if walls else material.divergence(ctx, u_star)
+    div_u = _first(e.source_divergence(ctx, u_star) for e in config.effects)
+    div_u = material.divergence(ctx, u_star) if div_u is None else div_u
     rhs = kappa * p_star - div_u / dt + _sum(sources, p_star)
-    if walls:
-        wall_rhs = wall.wall_rows(ctx, coupling, kappa, p_star)
-        if wall_rhs is not None:
-            rhs = jnp.where(fixed, wall_rhs, rhs)
+    for e in config.effects:
+        rows = e.boundary_rows(ctx, coupling, kappa, p_star)
+        if rows is not None:
+            rhs = jnp.where(rows[0], rows[1], rhs)
     active = solid * (1.0 - dirichlet.astype(solid.dtype))
     system = PressureSystem(
         j=ctx.pairs.j, coupling=coupling, kappa=kappa, active=active, rhs=rhs * active
@@ -257,40 +288,50 @@ def _pressure_system(ctx, walls):
     return system, dirichlet, active
 
 
-def _correct(ctx, p_new, dirichlet, active, walls):
+def _first(values):
+    """The first value that is not None (None if all are)."""
+    return next((v for v in values if v is not None), None)
+
+
+def _correct(ctx, p_new, dirichlet, active):
     """``u^{n+1}`` from the solved pressure (fixed particles keep their prescribed velocity),
-    then the effects' ``after_correction``. Returns ``(p_new, u_new)``."""
+    then the effects' ``after_correction``. Returns ``(ctx, p_new)``, the context with
+    ``u_new``, ``u_mid`` and ``div_u_new``."""
     config, material, state = ctx.config, ctx.config.material, ctx.state
     with jax.named_scope("correction"):
         p_new = p_new * active
-        if walls and material.cutoff_radius > config.re_laplacian:
-            # a wall out of the Laplacian's reach of the fluid keeps its own pressure: the
-            # material's force kernel (the gas's 3.5 l0) still sees it, and a 0 there would
-            # pull the gas towards the wall
-            # (active == 0 and not Dirichlet: out of the solve, solid == 0)
-            idle = ctx.fixed & (active == 0) & (state.kind != DUMMY) & ~dirichlet
-            p_new = jnp.where(idle, ctx.p, p_new)
+        for e in config.effects:
+            p_new = e.after_solve(ctx, p_new, active, dirichlet)
         p_new = material.admissible(ctx, p_new)
         u_new = material.correct(ctx, ctx.u_star, p_new)
         u_new = jnp.where(ctx.moving[:, None], u_new, state.velocity)
     for e in config.effects:
         with jax.named_scope(type(e).__name__):
             u_new = e.after_correction(ctx, u_new)
-    ctx.u_new = u_new
-    ctx.u_mid = 0.5 * (state.velocity + u_new)
-    return p_new, u_new
+    ctx = ctx.replace(
+        u_new=u_new,
+        u_mid=0.5 * (state.velocity + u_new),
+        div_u_new=material.divergence(ctx, u_new),
+    )
+    return ctx, p_new
 
 
-def _advance(ctx, domain, p_new, u_new):
+def _advance(ctx, domain, p_new):
     """The new state: the effects' heating, ``material.finish`` (density, pressure, energy),
     ``x^{n+1} = x^n + dt u^{n+1}``, then the effects' ``update_state``."""
-    config, material, state, dt = ctx.config, ctx.config.material, ctx.state, ctx.dt
+    config, material, state, dt, u_new = (
+        ctx.config,
+        ctx.config.material,
+        ctx.state,
+        ctx.dt,
+        ctx.u_new,
+    )
     heat = []
     for e in config.effects:
         with jax.named_scope(type(e).__name__):
             heat.append(e.heating(ctx))
     with jax.named_scope(type(material).__name__):
-        rho_new, pressure, energy = material.finish(ctx, p_new, u_new, _sum(heat, ctx.p))
+        rho_new, pressure, energy = material.finish(ctx, p_new, _sum(heat, ctx.p))
     new = state.replace(
         position=domain.wrap(state.position + dt * u_new),
         velocity=u_new,
@@ -320,10 +361,10 @@ def make_step(config: Config, domain: Domain, traced: bool = False):
 
     def step(state: State, idx, params: Params, dt):
         ctx = _pair_context(config, domain, state, idx, params, dt, walls)
-        _material_fields(ctx)
-        a = _predict(ctx)
+        ctx = _material_fields(ctx)
+        ctx, a = _predict(ctx)
         with jax.named_scope("pressure_solve"):
-            system, dirichlet, active = _pressure_system(ctx, walls)
+            system, dirichlet, active = _pressure_system(ctx)
             p_new, residual, iterations = solve(
                 system,
                 ctx.p,
@@ -331,8 +372,8 @@ def make_step(config: Config, domain: Domain, traced: bool = False):
                 maxiter=config.cg_maxiter,
                 check=config.cg_check if traced else None,
             )
-        p_new, u_new = _correct(ctx, p_new, dirichlet, active, walls)
-        new = _advance(ctx, domain, p_new, u_new)
+        ctx, p_new = _correct(ctx, p_new, dirichlet, active)
+        new = _advance(ctx, domain, p_new)
         return new, StepInfo(
             dt=ctx.dt,
             cg_residual=residual,

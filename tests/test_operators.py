@@ -98,10 +98,11 @@ def test_include_mask_removes_neighbours():
 
 
 @pytest.mark.parametrize("corrected", [False, True])
-def test_operators_from_shared_geometry_equal_the_plain_ones(corrected, dtype):
-    """The gas applies its gradient, symmetric gradient and divergence from one precomputed
-    pair geometry (``gradient_geometry``); the result is the same sum in another order, so it
-    agrees with the plain operators to round-off, with and without the central scales."""
+def test_pair_geometry_operators_equal_the_written_out_pair_sums(corrected, dtype):
+    """Gradient (plain and stabilised), symmetric gradient and divergence of
+    :class:`~mpsas_jax.operators.PairGeometry` against the module docstring's sums written out
+    pair by pair in numpy, with the plain ``d/n0`` and with the central scales ``(s_i, s_j)``
+    on a jittered lattice (where the scales differ from ``d/n0``)."""
     rng = np.random.default_rng(2)
     pts = lattice(2, 8, jitter=0.3, seed=5)
     re = 3.1
@@ -111,16 +112,32 @@ def test_operators_from_shared_geometry_equal_the_plain_ones(corrected, dtype):
     scale = ops.central_scales(pairs, ops.correction_matrix(pairs, w, n0)) if corrected else None
     phi = jnp.asarray(rng.normal(size=len(pts)), dtype)
     u = jnp.asarray(rng.normal(size=(len(pts), 2)), dtype)
-    g = ops.gradient_geometry(pairs, w, n0, scale=scale)
+    geo = ops.PairGeometry.of(pairs, w, n0, scale=scale)
+
+    W, J, R = (np.asarray(a, np.float64) for a in (w, pairs.j, pairs.rij))
+    J = J.astype(int)
+    s_i = np.full(W.shape, 2 / n0) if scale is None else np.asarray(scale[0], np.float64)
+    s_j = np.full(W.shape, 2 / n0) if scale is None else np.asarray(scale[1], np.float64)
+    P, U = np.asarray(phi, np.float64), np.asarray(u, np.float64)
+    n = len(pts)
+    grad, grad_s, sym, div = (np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros(n))
+    for i in range(n):
+        ks = [k for k in range(W.shape[1]) if W[i, k] > 0]
+        p_hat = min([P[i]] + [P[J[i, k]] for k in ks])
+        for k in ks:
+            j, r = J[i, k], R[i, k]
+            c = W[i, k] / (r @ r)
+            grad[i] += s_i[i, k] * (P[j] - P[i]) * c * r
+            grad_s[i] += s_i[i, k] * (P[j] - p_hat) * c * r
+            sym[i] += (s_i[i, k] * P[i] + s_j[i, k] * P[j]) * c * r
+            div[i] += s_i[i, k] * (U[j] - U[i]) @ r * c
     tol = tol_for(dtype, 1e-12, 1e-5)
-    pairs_of_ops = [
-        (ops.gradient_from_geometry(pairs, g, phi), ops.gradient(pairs, w, phi, n0, scale=scale)),
-        (
-            ops.symmetric_gradient_from_geometry(pairs, g, phi),
-            ops.symmetric_gradient(pairs, w, phi, n0, scale=scale),
-        ),
-        (ops.divergence_from_geometry(pairs, g, u), ops.divergence(pairs, w, u, n0, scale=scale)),
-    ]
-    for got, want in pairs_of_ops:
-        scale_of = float(np.max(np.abs(np.asarray(want))))
-        np.testing.assert_allclose(got, want, rtol=tol, atol=tol * scale_of)
+    for got, want in (
+        (geo.gradient(phi), grad),
+        (geo.gradient(phi, stabilise=True), grad_s),
+        (geo.symmetric_gradient(phi), sym),
+        (geo.divergence(u), div),
+        (ops.gradient(pairs, w, phi, n0, scale=scale), grad),
+        (ops.divergence(pairs, w, u, n0, scale=scale), div),
+    ):
+        np.testing.assert_allclose(got, want, rtol=tol, atol=tol * np.max(np.abs(want)))

@@ -94,7 +94,7 @@ def test_strong_shock_reflection_at_a_closed_end_stays_in_the_tube():
     """A strong shock (rho ratio 10^1.5, P ratio 100) reflects from the closed left end: the gas
     stays in the tube, positive, with total energy conserved to 1% (found by the property test
     above with a longer end time; it once drove gas through the end block, see
-    ``effects._pair_factor``)."""
+    ``effects.pairs.pair_factor``)."""
     sc = m.scenes.shock_tube(
         left=(1.0, 0.0, 1.0), right=(10**1.5, 0.0, 100.0), x0=0.35, resolution=30
     )

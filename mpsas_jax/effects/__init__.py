@@ -33,7 +33,6 @@ from .heat import ArtificialConductivity as ArtificialConductivity
 from .heat import HeatConduction as HeatConduction
 from .materials import IdealGas as IdealGas
 from .materials import Liquid as Liquid
-from .pairs import _pair_factor as _pair_factor
 
 __all__ = [
     "Effect",

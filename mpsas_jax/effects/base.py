@@ -21,7 +21,17 @@ class Effect:
 
     params: ClassVar[Mapping[str, Any]] = MappingProxyType({})
 
+    def prepare(self, ctx):
+        """Pair arrays the effect's later hooks share, computed once a step after the material
+        stage (read back as ``ctx.prepared[self]``; None: nothing)."""
+        return None
+
     def acceleration(self, ctx):
+        return None
+
+    def uniform_acceleration(self, ctx):
+        """The part of the acceleration that is the same everywhere (a body force, ``(d,)``;
+        None: none), which boundary rows carry into the walls."""
         return None
 
     def heating(self, ctx):
@@ -32,6 +42,25 @@ class Effect:
 
     def dirichlet(self, ctx):
         return None
+
+    def couplings(self, ctx, coupling, solid, dirichlet):
+        """The pressure equation's pair couplings ``(N, K)`` and the rows that take part
+        (``solid``, ``(N,)``), changed by a boundary rule."""
+        return coupling, solid
+
+    def source_divergence(self, ctx, u):
+        """The pressure equation's ``div u*`` if a boundary rule sets it (None: the
+        material's)."""
+        return None
+
+    def boundary_rows(self, ctx, coupling, kappa, p_star):
+        """``(rows, rhs)``: rows ``(N,)`` bool of the pressure equation whose right-hand side a
+        boundary rule replaces by ``rhs`` (None: none)."""
+        return None
+
+    def after_solve(self, ctx, p_new, active, dirichlet):
+        """The solved pressure, changed by a boundary rule before the correction."""
+        return p_new
 
     def after_correction(self, ctx, u):
         return u
@@ -57,17 +86,27 @@ class Material(Effect):
     #: largest kernel radius the material may use, in ``l0`` (enters the neighbour cutoff)
     cutoff_radius: float = 0.0
 
+    def geometry(self, ctx, include=None):
+        """The :class:`~mpsas_jax.operators.PairGeometry` of the material's gradient and
+        divergence (``ctx.geometry``): the density-radius weights ``w_g`` over ``n0``;
+        ``include`` ``(N,)`` further weights each neighbour."""
+        w = ctx.w_g if include is None else ctx.w_g * ctx.pairs.gather(include)
+        return ops.PairGeometry.of(ctx.pairs, w, ctx.config.n0)
+
     def divergence(self, ctx, u):
         """The divergence of the pressure equation's source ``div u* / dt``."""
-        return ops.divergence(ctx.pairs, ctx.w_g, u, ctx.config.n0)
+        return ctx.geometry.divergence(u)
 
     def correct(self, ctx, u_star, p_new):
         """Projection ``u^{n+1} = u* - dt <grad p^{n+1}>`` (moving particles)."""
-        grad_p = ops.gradient(
-            ctx.pairs, ctx.w_g, p_new, ctx.config.n0, stabilise=self.stabilised_gradient
-        )
+        grad_p = ctx.geometry.gradient(p_new, stabilise=self.stabilised_gradient)
         return u_star - ctx.dt * grad_p
 
-    def finish(self, ctx, p_new, u_new, heat):
-        """``(rho, P, e)`` at the end of the step."""
+    def limited_acceleration(self, ctx, a):
+        """The acceleration the force criterion ``dt <= force_cfl sqrt(l0/|a|)`` bounds."""
+        return a
+
+    def finish(self, ctx, p_new, heat):
+        """``(rho, P, e)`` at the end of the step (``ctx.u_new``, ``ctx.u_mid`` and
+        ``ctx.div_u_new`` hold the corrected velocity)."""
         raise NotImplementedError

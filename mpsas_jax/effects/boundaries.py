@@ -13,7 +13,6 @@ from .. import operators as ops
 from ..kernel import lattice_constants
 from ..state import DUMMY
 from .base import Effect
-from .forces import Gravity
 
 __all__ = ["FreeSurface", "Walls", "Collisions"]
 
@@ -40,11 +39,14 @@ class FreeSurface(Effect):
         return self.flags(ctx.config, ctx.w_n, ctx.state.kind)
 
 
-def _gravity(ctx, dtype):
-    """``g`` ``(d,)`` if the scene has :class:`Gravity`, else zeros."""
-    if ctx.config.has(Gravity):
-        return jnp.asarray(ctx.params.gravity, dtype)
-    return jnp.zeros(ctx.state.velocity.shape[-1], dtype)
+def _body_acceleration(ctx, dtype):
+    """``g`` ``(d,)``: the sum of the effects' uniform accelerations (zeros if none)."""
+    g = jnp.zeros(ctx.state.velocity.shape[-1], dtype)
+    for e in ctx.config.effects:
+        a = e.uniform_acceleration(ctx)
+        if a is not None:
+            g = g + jnp.asarray(a, dtype)
+    return g
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,28 +96,40 @@ class Walls(Effect):
 
     neumann: bool = False
 
-    def couple(self, ctx, coupling, dirichlet):
+    def couplings(self, ctx, coupling, solid, dirichlet):
         """Pressure-equation couplings ``(N, K)`` with the wall rules applied: no wall-wall
-        edges, and (``neumann``) wall-fluid edges to wet fluid only."""
+        edges, and (``neumann``) wall-fluid edges to wet fluid only. A wall with no coupling
+        left is out of the solve (``solid`` 0): a wall's pressure is the fluid's, carried
+        through its own row."""
         moving = ctx.moving.astype(coupling.dtype)
         coupling = coupling * jnp.maximum(moving[:, None], ctx.pairs.gather(moving))
-        if not self.neumann:
-            return coupling
-        wet = (ctx.moving & ~dirichlet).astype(coupling.dtype)
-        keep = jnp.where(
-            ctx.fixed[:, None],
-            ctx.pairs.gather(wet),
-            jnp.where(ctx.pairs.gather(ctx.fixed), wet[:, None], 1.0),
-        )
-        return coupling * keep
+        if self.neumann:
+            wet = (ctx.moving & ~dirichlet).astype(coupling.dtype)
+            keep = jnp.where(
+                ctx.fixed[:, None],
+                ctx.pairs.gather(wet),
+                jnp.where(ctx.pairs.gather(ctx.fixed), wet[:, None], 1.0),
+            )
+            coupling = coupling * keep
+        solid = solid * jnp.where(ctx.fixed, jnp.sum(coupling, -1) > 0, True)
+        return coupling, solid
 
-    def divergence(self, ctx, u):
-        """The pressure equation's ``div u*``: the material's, without the walls if ``neumann``."""
-        material = ctx.config.material
+    def source_divergence(self, ctx, u):
+        """``div u*`` without the walls (``neumann``: the wall rows carry the wall flux)."""
         if not self.neumann:
-            return material.divergence(ctx, u)
-        fluid_only = ctx.w_g * ctx.pairs.gather(ctx.moving.astype(ctx.w_g.dtype))
-        return material.divergence(dataclasses.replace(ctx, w_g=fluid_only), u)
+            return None
+        moving = ctx.moving.astype(u.dtype)
+        return ctx.config.material.geometry(ctx, include=moving).divergence(u)
+
+    def after_solve(self, ctx, p_new, active, dirichlet):
+        """A wall out of the Laplacian's reach of the fluid keeps its own pressure when the
+        material's force kernel is wider (the gas's 3.5 l0 still sees it, and a 0 there would
+        pull the gas towards the wall); such a wall is out of the solve (``active`` 0) and not
+        Dirichlet."""
+        if ctx.config.material.cutoff_radius <= ctx.config.re_laplacian:
+            return p_new
+        idle = ctx.fixed & (active == 0) & (ctx.state.kind != DUMMY) & ~dirichlet
+        return jnp.where(idle, ctx.p, p_new)
 
     def normals(self, ctx):
         """Unit normal ``(N, d)`` of every particle's fixed surroundings, pointing away from the
@@ -131,19 +145,20 @@ class Walls(Effect):
         has_normal = ops.safe_norm(nw) > 1e-6 * scale
         return jnp.where(has_normal[:, None], ops.unit(nw), 0.0)
 
-    def wall_rows(self, ctx, coupling, kappa, p_star):
-        """Right-hand side of the wall rows (``None``: the fluid's equation, ``neumann=False``)."""
+    def boundary_rows(self, ctx, coupling, kappa, p_star):
+        """The wall rows and their right-hand side (``None``: the fluid's equation,
+        ``neumann=False``)."""
         if not self.neumann:
             return None
         pairs = ctx.pairs
-        g = _gravity(ctx, coupling.dtype)
+        g = _body_acceleration(ctx, coupling.dtype)
         nw = self.normals(ctx)
         # x_w - x_f = -rij for wall row w and fluid neighbour f
         hydro = -jnp.einsum("nkd,d->nk", pairs.rij, g)
         extra = jnp.einsum("nkd,nd->nk", pairs.gather(ctx.u_star) / ctx.dt - g, nw)
         normal_gap = -jnp.einsum("nkd,nd->nk", pairs.rij, nw)
         head = jnp.sum(coupling * (hydro + extra * normal_gap), -1)
-        return kappa * p_star + head
+        return ctx.fixed, kappa * p_star + head
 
 
 @dataclasses.dataclass(frozen=True)

@@ -11,7 +11,6 @@ import jax.numpy as jnp
 
 from .. import operators as ops
 from .base import Effect
-from .pairs import _pair_factor, _pair_geometry
 
 __all__ = ["Gravity", "Viscosity", "ArtificialViscosity"]
 
@@ -22,9 +21,11 @@ class Gravity(Effect):
 
     params: ClassVar[Mapping[str, Any]] = MappingProxyType({"gravity": (0.0, -9.81)})
 
+    def uniform_acceleration(self, ctx):
+        return jnp.asarray(ctx.params.gravity, ctx.state.velocity.dtype)
+
     def acceleration(self, ctx):
-        g = jnp.asarray(ctx.params.gravity, ctx.state.velocity.dtype)
-        return jnp.broadcast_to(g, ctx.state.velocity.shape)
+        return jnp.broadcast_to(self.uniform_acceleration(ctx), ctx.state.velocity.shape)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,7 +56,7 @@ class ArtificialViscosity(Effect):
     (``u_ij . r_ij < 0``), with ``mu_ij = h u_ij . r_ij / (r_ij^2 + 0.01 h^2)``,
     ``h = smoothing * l0`` and ``cbar`` the mean sound speed. It acts as the pairwise repulsion
     ``a_i = -(d/n0) sum_j f_ij q_ij (x_j - x_i) w_ij / r_ij^2`` with ``f_ij`` the volume (gas) or
-    mass pair factor of ``_pair_factor`` (antisymmetric in ``m_i a_i``), and heats by
+    mass pair factor ``ctx.pair_factor`` (``effects.pairs.pair_factor``) (antisymmetric in ``m_i a_i``), and heats by
     ``de_i/dt = (d/(2 n0)) sum_j f_ij q_ij (u_i - u_j)_mid . (x_j - x_i) w_ij / r_ij^2`` with the
     mid-step velocities, so that the kinetic energy it removes is the heat it adds, exactly.
 
@@ -82,11 +83,8 @@ class ArtificialViscosity(Effect):
         a_ij = 0.5 * (a[:, None] + ctx.pairs.gather(a))
         return a_ij, pr.av_beta * a_ij / pr.av_alpha
 
-    def _q(self, ctx):
-        """``(f_ij q_ij w_ij / r_ij^2, s_ij r_ij)``, once a step (force and heating share it)."""
-        return ctx.cached(("av_q", self), lambda: self._q_of(ctx))
-
-    def _q_of(self, ctx):
+    def prepare(self, ctx):
+        """``f_ij q_ij w_ij / r_ij^2`` ``(N, K)``, once a step (force and heating share it)."""
         st = ctx.state
         h = self.smoothing * ctx.config.l0
         uij = st.velocity[:, None, :] - ctx.pairs.gather(st.velocity)  # u_i - u_j
@@ -98,17 +96,13 @@ class ArtificialViscosity(Effect):
         alpha, beta = self._coefficients(ctx)
         q = jnp.where(ux < 0, -alpha * cbar * mu + beta * mu * mu, 0.0)
         w = ctx.w_g if ctx.w_r is None else ctx.w_r
-        pos = w > 0
-        coef = jnp.where(pos, w / jnp.where(pos, ctx.pairs.r2, 1.0), 0.0)
-        qc = q * _pair_factor(ctx) * coef
-        return qc, _pair_geometry(ctx)
+        return q * ctx.pair_factor * ops.pair_coefficients(ctx.pairs, w)
 
     def acceleration(self, ctx):
-        qc, g = self._q(ctx)
-        return -jnp.einsum("nk,nkd->nd", qc, g)
+        return -jnp.einsum("nk,nkd->nd", ctx.prepared[self], ctx.pair_vectors)
 
     def heating(self, ctx):
-        qc, g = self._q(ctx)
+        qc, g = ctx.prepared[self], ctx.pair_vectors
         vij = ctx.u_mid[:, None, :] - ctx.pairs.gather(ctx.u_mid)  # (u_i - u_j)_mid
         return 0.5 * jnp.sum(qc * jnp.sum(vij * g, -1), -1)
 
@@ -117,8 +111,7 @@ class ArtificialViscosity(Effect):
             return new
         pr, dt = ctx.params, ctx.dt
         h = self.smoothing * ctx.config.l0
-        div = ctx.config.material.divergence(ctx, new.velocity)
-        source = jnp.maximum(-div, 0.0)
+        source = jnp.maximum(-ctx.div_u_new, 0.0)
         inv_tau = pr.av_decay * ctx.sound_speed / h
         a = ctx.state.alpha
         a_new = (a + dt * (pr.av_alpha_min * inv_tau + source * pr.av_alpha)) / (

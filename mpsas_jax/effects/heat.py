@@ -12,7 +12,6 @@ import jax.numpy as jnp
 from .. import operators as ops
 from ..state import FLUID
 from .base import Effect
-from .pairs import _pair_factor, _pair_geometry
 
 __all__ = ["ArtificialConductivity", "HeatConduction"]
 
@@ -35,16 +34,15 @@ class ArtificialConductivity(Effect):
     def heating(self, ctx):
         st, pairs = ctx.state, ctx.pairs
         w = ctx.w_g if ctx.w_r is None else ctx.w_r
-        g = _pair_geometry(ctx)
         pos = w > 0
         r2 = jnp.where(pos, pairs.r2, 1.0)
-        rhat_g = jnp.sum(pairs.rij * g, -1) / jnp.sqrt(r2)
+        rhat_g = jnp.sum(pairs.rij * ctx.pair_vectors, -1) / jnp.sqrt(r2)
         big_p = ctx.rho * ctx.p
         rho_bar = 0.5 * (ctx.rho[:, None] + pairs.gather(ctx.rho))
         dp = jnp.abs(big_p[:, None] - pairs.gather(big_p))
         v = jnp.sqrt(jnp.where(dp > 0, dp, 1.0) / rho_bar) * (dp > 0)
         de = pairs.gather(st.energy) - st.energy[:, None]
-        coef = jnp.where(pos, w / r2, 0.0) * _pair_factor(ctx)
+        coef = ops.pair_coefficients(pairs, w) * ctx.pair_factor
         return 0.5 * ctx.params.av_conductivity * jnp.sum(coef * v * de * rhat_g, -1)
 
 

@@ -111,42 +111,35 @@ class IdealGas(Material):
     def specific_pressure(self, ctx):
         return (ctx.params.gamma - 1.0) * ctx.state.energy
 
-    @staticmethod
-    def _geometry(ctx):
-        """The gas's gradient geometry (volume-weighted weights, central scales), once a step."""
-        return ctx.cached(
-            "gas_geometry",
-            lambda: ops.gradient_geometry(ctx.pairs, ctx.w_v, ctx.n0_w, scale=ctx.scale),
-        )
+    def geometry(self, ctx, include=None):
+        """The gas's operator geometry: its own volume-weighted weights ``w_v`` over its
+        lattice density, with the central scales (``ctx.geometry``)."""
+        w = ctx.w_v if include is None else ctx.w_v * ctx.pairs.gather(include)
+        return ops.PairGeometry.of(ctx.pairs, w, ctx.n0_w, scale=ctx.scale)
 
     def _force(self, ctx, big_p):
         """``F(Pi)_i = -(1/rho_i) (d/n0) sum_j v_j (Pi_i + Pi_j) r_ij w_ij / r_ij^2``."""
-        g = self._geometry(ctx)
         if self.conservative:
-            sg = ops.symmetric_gradient_from_geometry(ctx.pairs, g, big_p)
+            sg = ctx.geometry.symmetric_gradient(big_p)
         else:
-            sg = ops.gradient_from_geometry(ctx.pairs, g, big_p)
+            sg = ctx.geometry.gradient(big_p)
         return -sg / ctx.rho[:, None]
 
+    def prepare(self, ctx):
+        """The explicit parts at ``t^n``: ``(F(rho p^n), <grad p^n>)``."""
+        return self._force(ctx, ctx.rho * ctx.p), ctx.geometry.gradient(ctx.p)
+
     def acceleration(self, ctx):
-        grad_p = ops.gradient_from_geometry(ctx.pairs, self._geometry(ctx), ctx.p)
-        force = self._force(ctx, ctx.rho * ctx.p)
-        ctx.pressure_force = force  # the whole -grad P/rho at t^n, for the force step limit
+        force, grad_p = ctx.prepared[self]
         return force + grad_p
+
+    def limited_acceleration(self, ctx, a):
+        """``a`` plus the whole pressure force ``-grad P/rho = F(rho p^n)`` at ``t^n``."""
+        return a + ctx.prepared[self][0]
 
     def kappa(self, ctx, p_star):
         floor = self.p_floor * jnp.max(p_star)
         return 1.0 / (ctx.dt**2 * (ctx.params.gamma - 1.0) * jnp.maximum(p_star, floor))
-
-    def divergence(self, ctx, u):
-        # the same field is asked for more than once a step (u^{n+1}: the continuity density
-        # and the viscosity switch); the memo keeps u itself, so its id cannot be reused
-        key = ("gas_divergence", id(u))
-        hit = ctx.memo.get(key)
-        if hit is None or hit[0] is not u:
-            hit = (u, ops.divergence_from_geometry(ctx.pairs, self._geometry(ctx), u))
-            ctx.memo[key] = hit
-        return hit[1]
 
     def signal_speed(self, state, params):
         rho = jnp.maximum(state.density, jnp.finfo(state.density.dtype).tiny)
@@ -157,18 +150,16 @@ class IdealGas(Material):
         return jnp.maximum(p_new, 0.0)
 
     def correct(self, ctx, u_star, p_new):
-        explicit = ctx.accelerations[self]
+        explicit = self.acceleration(ctx)
         return u_star + ctx.dt * (self._force(ctx, ctx.rho * p_new) - explicit)
 
-    def finish(self, ctx, p_new, u_new, heat):
+    def finish(self, ctx, p_new, heat):
         st, dt = ctx.state, ctx.dt
-        u_mid = 0.5 * (st.velocity + u_new)
-        de = -p_new * self.divergence(ctx, u_mid) + heat
+        de = -p_new * self.divergence(ctx, ctx.u_mid) + heat
         floor = self.e_floor * jnp.max(st.energy)
         energy = jnp.where(ctx.moving, jnp.maximum(st.energy + dt * de, floor), st.energy)
         if self.continuity:
-            div = self.divergence(ctx, u_new)
-            rho = jnp.where(ctx.moving, ctx.rho * jnp.exp(-dt * div), ctx.rho)
+            rho = jnp.where(ctx.moving, ctx.rho * jnp.exp(-dt * ctx.div_u_new), ctx.rho)
         else:
             rho = ctx.rho
         gm1 = ctx.params.gamma - 1.0
@@ -235,5 +226,5 @@ class Liquid(Material):
         """The pressure used in the correction: negative values clipped to 0 if asked."""
         return jnp.maximum(p_new, 0.0) if self.clip_negative else p_new
 
-    def finish(self, ctx, p_new, u_new, heat):
+    def finish(self, ctx, p_new, heat):
         return ctx.rho, ctx.params.rest_density * p_new, jnp.zeros_like(p_new)

@@ -2,23 +2,20 @@
 
 from __future__ import annotations
 
-__all__: list = []
+__all__ = ["pair_factor", "pair_vectors"]
 
 
-def _pair_geometry(ctx):
+def pair_vectors(ctx):
     """``s_ij r_ij`` ``(N, K, d)`` with ``s_ij = d/n0`` or, for corrected materials,
-    ``(s_i + s_j)/2`` (symmetric in ``ij``, so pair forces and fluxes stay antisymmetric)."""
-    return ctx.cached("pair_geometry", lambda: _pair_geometry_of(ctx))
-
-
-def _pair_geometry_of(ctx):
+    ``(s_i + s_j)/2`` (symmetric in ``ij``, so pair forces and fluxes stay antisymmetric);
+    ``ctx.pair_vectors``."""
     if ctx.scale is None:
         return (ctx.config.dim / ctx.n0_w) * ctx.pairs.rij
     s_ij = 0.5 * (ctx.scale[0] + ctx.scale[1])
     return s_ij[..., None] * ctx.pairs.rij
 
 
-def _pair_factor(ctx):
+def pair_factor(ctx):
     """Neighbour factor ``f_ij`` of the pairwise terms, symmetric in ``m_i f_ij``, so that the
     terms conserve momentum:
 
@@ -30,12 +27,8 @@ def _pair_factor(ctx):
       its artificial viscosity drove the first gas particle into the block);
     * otherwise ``f_ij = 2 m_j/(m_i + m_j)``.
 
-    Both are 1 between equal particles at the lattice density.
+    Both are 1 between equal particles at the lattice density (``ctx.pair_factor``).
     """
-    return ctx.cached("pair_factor", lambda: _pair_factor_of(ctx))
-
-
-def _pair_factor_of(ctx):
     m = ctx.state.mass
     mj = ctx.pairs.gather(m)
     if ctx.volume is not None:
