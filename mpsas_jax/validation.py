@@ -3,7 +3,9 @@
 * shock tubes: L1 errors of density, velocity and pressure against the exact Riemann solution,
   shock and contact positions, overshoot behind the shock;
 * dam break: surge front ``Z(t)`` and its mean relative deviation from Martin & Moyce (1952);
-* hydrostatic tank: bottom pressure against ``rho g H``.
+* hydrostatic tank: bottom pressure against ``rho g H``;
+* liquid noise: the pressure noise (each particle's pressure against its neighbours' mean), the
+  share of isolated fluid particles, and the kinetic energy of the fluid.
 """
 
 from __future__ import annotations
@@ -24,6 +26,10 @@ __all__ = [
     "bottom_pressure",
     "hydrostatic_bottom_pressure",
     "surface_flags",
+    "pressure_deviations",
+    "pressure_noise",
+    "isolated_fraction",
+    "kinetic_energy",
 ]
 
 
@@ -224,3 +230,51 @@ def surface_flags(state_or_frame, scene) -> np.ndarray:
     pairs = build_pairs(pos, nbrs.idx, scene.domain)
     w = ops.pair_weights(pairs, config.re_density * config.l0)
     return np.asarray(fs.flags(config, w, jnp.asarray(state_or_frame.kind)))
+
+
+def _fluid_neighbour_pairs(state_or_frame, scene, radius):
+    """Fluid positions and the index pairs ``(i, j)`` of fluid particles closer than
+    ``radius * l0`` (both orders)."""
+    from scipy.spatial import cKDTree
+
+    fluid = np.asarray(state_or_frame.kind) == FLUID
+    x = np.asarray(state_or_frame.position, np.float64)[fluid]
+    ij = cKDTree(x).query_pairs(radius * scene.config.l0, output_type="ndarray")
+    ij = np.concatenate([ij, ij[:, ::-1]]) if len(ij) else np.zeros((0, 2), int)
+    return fluid, x, ij
+
+
+def pressure_deviations(state_or_frame, scene, radius: float = 2.1) -> np.ndarray:
+    """``P_i - mean_j P_j`` for every fluid particle ``i``, the mean taken unweighted over its
+    fluid neighbours within ``radius * l0`` (free-surface particles included); NaN for a
+    particle without one. On a smooth field this is a second-order quantity (0 for a linear
+    field inside the fluid); particle-scale noise shows at full size."""
+    fluid, _, ij = _fluid_neighbour_pairs(state_or_frame, scene, radius)
+    p = np.asarray(state_or_frame.pressure, np.float64)[fluid]
+    count = np.bincount(ij[:, 0], minlength=len(p))
+    total = np.bincount(ij[:, 0], weights=p[ij[:, 1]], minlength=len(p))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, p - total / np.where(count > 0, count, 1), np.nan)
+
+
+def pressure_noise(state_or_frame, scene, radius: float = 2.1) -> float:
+    """The RMS of :func:`pressure_deviations` over the fluid particles that have a fluid
+    neighbour (in the state's pressure units, Pa for a liquid)."""
+    d = pressure_deviations(state_or_frame, scene, radius)
+    return float(np.sqrt(np.nanmean(d**2)))
+
+
+def isolated_fraction(state_or_frame, scene, radius: float = 2.0) -> float:
+    """The share of fluid particles with no fluid neighbour within ``radius * l0``."""
+    fluid, x, ij = _fluid_neighbour_pairs(state_or_frame, scene, radius)
+    has = np.bincount(ij[:, 0], minlength=len(x)) > 0
+    return float(1.0 - has.mean())
+
+
+def kinetic_energy(state_or_frame, scene) -> float:
+    """``sum_i m_i |u_i|^2 / 2`` over the fluid particles (the masses are the scene's, which a
+    run does not change)."""
+    fluid = np.asarray(state_or_frame.kind) == FLUID
+    u = np.asarray(state_or_frame.velocity, np.float64)[fluid]
+    m = np.asarray(scene.state.mass, np.float64)[fluid]
+    return float(0.5 * np.sum(m * np.sum(u * u, -1)))

@@ -163,7 +163,7 @@ def test_hydrostatic_tank_ten_seconds_without_drift(long_tank_run):
     "hydrostatic pressure from about 1 s (it starts in the top rows, strongest at the walls) "
     "and saturates near 0.2-0.35 sqrt(gH); the free-surface flags then flip for 1-5 particles "
     "a step, and the bottom pressure oscillates about its undrifted mean with a standard "
-    "deviation of 0.45 rho g H from step to step (measured: max speed 0.345 sqrt(gH))",
+    "deviation of 0.36-0.43 rho g H from step to step (measured: max speed 0.32 sqrt(gH))",
 )
 def test_hydrostatic_tank_ten_seconds_stays_quiet(long_tank_run):
     """The same run held to the 1 s test's quietness: speeds below 0.05 sqrt(gH) and the bottom
