@@ -1,10 +1,13 @@
 """The liquid scenes against experiment and hydrostatics, at several resolutions.
 
 * dam break (Martin & Moyce 1952): the front ``Z/a`` against ``T = t sqrt(2g/a)`` to ``T = 6``
-  (through the impact on the far wall) at 15, 20 (default) and 30 particles across the column;
+  (through the impact on the far wall) at 15, 20 (default), 30 and 40 particles across the
+  column, a frame every 0.05 ``T``;
   the mean relative deviation over the points before the far wall (the largest-x
   front and the connected front), particle counts, steps, wall time, how high the water ran up
-  the far wall, how high any particle got and how far into the walls the water got;
+  the far wall, how high any particle got and how far into the walls the water got; and the
+  convergence between 20 and 40: both deviations, their difference and the largest relative
+  difference of the two fronts ``max |Z_40 - Z_20| / Z_20`` at ``T <= 2.8``;
 * hydrostatic tank at 10, 20 (default) and 30 rows over the depth, run to 2 s: bottom pressure
   over ``rho g H`` and the largest fluid speed over ``sqrt(g H)`` every 0.05 s, and the first
   time that speed passes 0.05 (the issue's bound; the acceptance test runs to 1 s).
@@ -44,7 +47,7 @@ def dam_break(resolution):
     m.simulate(scene, 0.01 * t_end)  # compile outside the timing
     t0 = time.perf_counter()
     try:
-        r = m.simulate(scene, t_end, save_every=t_end / 60)
+        r = m.simulate(scene, t_end, save_every=t_end / 120)
     except m.SimulationError as e:
         return {"resolution": resolution, "error": str(e)}
     wall = time.perf_counter() - t0
@@ -115,10 +118,30 @@ def hydrostatic(resolution, t_end=2.0):
     }
 
 
+def convergence(coarse, fine, t_max=2.8):
+    """The fine run against the coarse one: both deviations from Martin & Moyce, the fine
+    minus the coarse, and ``max |Z_fine - Z_coarse| / Z_coarse`` over the coarse run's frames
+    at ``T <= t_max`` (the fine front interpolated)."""
+    Tc, Zc = np.array(coarse["T"]), np.array(coarse["Z_over_a"])
+    Tf, Zf = np.array(fine["T"]), np.array(fine["Z_over_a"])
+    keep = Tc <= t_max
+    gap = np.abs(np.interp(Tc[keep], Tf, Zf) - Zc[keep]) / Zc[keep]
+    return {
+        "resolutions": [coarse["resolution"], fine["resolution"]],
+        "front_deviations": [coarse["front_deviation"], fine["front_deviation"]],
+        "fine_minus_coarse": fine["front_deviation"] - coarse["front_deviation"],
+        "max_relative_front_difference": float(gap.max()),
+    }
+
+
 def main():
-    out = {"dam_break": [dam_break(r) for r in (15, 20, 30)]}
+    out = {"dam_break": [dam_break(r) for r in (15, 20, 30, 40)]}
     for d in out["dam_break"]:
         print({k: v for k, v in d.items() if not isinstance(v, list)})
+    runs = {d["resolution"]: d for d in out["dam_break"] if "T" in d}
+    if 20 in runs and 40 in runs:
+        out["convergence_20_40"] = convergence(runs[20], runs[40])
+        print(out["convergence_20_40"])
     out["hydrostatic"] = [hydrostatic(r) for r in (10, 20, 30)]
     for h in out["hydrostatic"]:
         print({k: v for k, v in h.items() if not isinstance(v, list)})

@@ -14,9 +14,13 @@
   ``0.2 a`` above the floor at every step, with its largest step-to-step jump after the impact
   peak.
 
-Writes ``experiments/still_water.json`` and ``still_water.png``::
+Writes ``experiments/still_water.json`` and ``still_water.png`` (the default, flagged free
+surface), or with ``--surface extrapolated`` ``still_water_extrapolated.json`` and ``.png``: the
+tanks with the extrapolated surface and the corrected projection, the dam break with the
+extrapolated surface alone (with the corrected projection it throws splash over the back
+wall)::
 
-    python experiments/still_water.py [--t-end 20] [--t-fine 10]
+    python experiments/still_water.py [--surface extrapolated] [--t-end 20] [--t-fine 10]
 
 ``--t-end`` is the default and shallow tanks' duration, ``--t-fine`` the 40-row tank's.
 """
@@ -122,10 +126,10 @@ def tank(label, scene, t_end, params=None):
     return out
 
 
-def dam_break():
+def dam_break(**options):
     """The default dam break: pressure noise at T = 1, isolated particles at T = 6, and the far
     wall's pressure history near 0.2 a above the floor."""
-    scene = m.scenes.dam_break()
+    scene = m.scenes.dam_break(**options)
     ref = scene.reference
     a, rho = ref.a, scene.params.rest_density
     tau = 1.0 / np.sqrt(2 * ref.g / a)
@@ -184,7 +188,7 @@ def _plot(out, path):
         ylabel="P / (rho g a)",
         title=f"dam break: far-wall pressure at {out['dam_break']['wall_probe_height_over_a']:.2f} a",
     )
-    fig.suptitle(f"{out['machine']['cpu']}, float64")
+    fig.suptitle(f"{out['arguments']['surface']} free surface; {out['machine']['cpu']}, float64")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
@@ -194,12 +198,19 @@ def main():
     ap.add_argument("--t-end", type=float, default=20.0)
     ap.add_argument("--t-fine", type=float, default=10.0)
     ap.add_argument("--t-jitter", type=float, default=2.0)
+    ap.add_argument("--surface", choices=m.scenes.liquid.SURFACES, default="flagged")
     args = ap.parse_args()
-    base = m.scenes.hydrostatic()
+    extrapolated = args.surface == "extrapolated"
+    opts = dict(surface=args.surface, corrected_projection=extrapolated)
+    base = m.scenes.hydrostatic(**opts)
     tanks = [
         tank("default (20 rows)", base, args.t_end),
-        tank("40 rows", m.scenes.hydrostatic(resolution=40), args.t_fine),
-        tank("wide shallow", m.scenes.hydrostatic(width=0.6, depth=0.1, resolution=15), args.t_end),
+        tank("40 rows", m.scenes.hydrostatic(resolution=40, **opts), args.t_fine),
+        tank(
+            "wide shallow",
+            m.scenes.hydrostatic(width=0.6, depth=0.1, resolution=15, **opts),
+            args.t_end,
+        ),
     ]
     tanks += [tank(f"jittered 0.1, seed {s}", _jittered(base, s), args.t_jitter) for s in (1, 2, 3)]
     tanks.append(tank("c = 30 m/s", base, 2.0, params=base.params.replace(sound_speed=30.0)))
@@ -207,11 +218,12 @@ def main():
         machine=dict(cpu=cpu_name(), cores=os.cpu_count()),
         arguments=vars(args),
         tanks=tanks,
-        dam_break=dam_break(),
+        dam_break=dam_break(surface=args.surface),
     )
-    (HERE / "still_water.json").write_text(json.dumps(out, indent=1))
-    _plot(out, HERE / "still_water.png")
-    print("wrote", HERE / "still_water.json", HERE / "still_water.png")
+    stem = "still_water_extrapolated" if extrapolated else "still_water"
+    (HERE / f"{stem}.json").write_text(json.dumps(out, indent=1))
+    _plot(out, HERE / f"{stem}.png")
+    print("wrote", HERE / f"{stem}.json", HERE / f"{stem}.png")
 
 
 if __name__ == "__main__":

@@ -15,7 +15,7 @@ import functools
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["weight", "lattice_constants"]
+__all__ = ["weight", "lattice_constants", "surface_rows"]
 
 
 def weight(r2, re):
@@ -69,3 +69,57 @@ def lattice_constants(
     n0 = float(w.sum())
     lam = float((r[sel] ** 2 * w).sum() / w.sum())
     return n0, lam, int(sel.sum())
+
+
+@functools.lru_cache(maxsize=64)
+def surface_rows(
+    dim: int, re_laplacian: float, re_density: float, hexagonal: bool = False
+) -> tuple[tuple[float, float, float], ...]:
+    """The rows of a perfect lattice (unit ``l0``) below a flat free surface.
+
+    The lattice fills the half-space below its top row and the surface lies half a row spacing
+    above that row. For each row ``k = 0, 1, ...`` down to the first with a complete Laplacian
+    neighbourhood, returns ``(phi_k, depth_k, n_k)``:
+
+    * ``phi_k = 1 - sum_j w(r_j; re_laplacian) / n0_laplacian``, the share of the Laplacian's
+      weight that lies above the surface (missing);
+    * ``depth_k = (k + 1/2) dy``, the row's depth below the surface (``dy`` the row spacing:
+      ``sqrt(3)/2 dx`` on the hexagonal lattice, ``l0`` on the square and cubic ones);
+    * ``n_k``, the row's number density over ``n0`` (density radius ``re_density``).
+
+    Example: on the hexagonal lattice with ``re = 3.1 l0`` (Laplacian) and ``2.1 l0`` (density)
+    the top row misses ``phi_0 = 0.378`` of its weight and has ``n_0 = 0.647 n0``, the second
+    ``0.100`` and ``0.980 n0`` (``docs/method.md``, free surface).
+    """
+    if hexagonal and dim != 2:
+        raise ValueError(f"a hexagonal lattice is 2D only, got dim={dim}")
+    if hexagonal:
+        dx = (4.0 / 3.0) ** 0.25
+        dy = dx * np.sqrt(3.0) / 2.0
+    else:
+        dx = dy = 1.0
+    reach = max(re_laplacian, re_density)
+    m_row, m_col = int(np.ceil(reach / dy)) + 2, int(np.ceil(reach / dx)) + 2
+    cols = np.arange(-m_col, m_col + 1)
+    if dim == 1:
+        lateral = np.zeros((1, 0))
+    else:
+        grid = np.meshgrid(*[cols] * (dim - 1), indexing="ij")
+        lateral = np.stack(grid, -1).reshape(-1, dim - 1)
+    n0_l = lattice_constants(dim, re_laplacian, hexagonal)[0]
+    n0_n = lattice_constants(dim, re_density, hexagonal)[0]
+    rows = []
+    for k in range(m_row + 1):
+        pts = []
+        for j in range(2 * m_row + 2):  # row j of the half lattice, below the surface
+            shift = 0.5 * ((j % 2) - (k % 2)) if hexagonal else 0.0
+            height = np.full((len(lateral), 1), (k - j) * dy)
+            pts.append(np.concatenate([(lateral + shift) * dx, height], -1))
+        r = np.sqrt((np.concatenate(pts) ** 2).sum(-1))
+        w_l = np.where((r > 0) & (r < re_laplacian), re_laplacian / np.where(r > 0, r, 1) - 1, 0)
+        w_n = np.where((r > 0) & (r < re_density), re_density / np.where(r > 0, r, 1) - 1, 0)
+        phi = max(0.0, 1.0 - w_l.sum() / n0_l)
+        rows.append((float(phi), float((k + 0.5) * dy), float(w_n.sum() / n0_n)))
+        if phi < 1e-12:
+            break
+    return tuple(rows)

@@ -43,6 +43,7 @@ __all__ = [
     "pair_coefficients",
     "PairGeometry",
     "correction_matrix",
+    "corrected_gradient",
     "central_scales",
     "number_density",
     "gradient",
@@ -116,6 +117,17 @@ def correction_matrix(pairs: Pairs, w, n0):
     ok = det > 1e-3 * scale
     inv = jnp.linalg.inv(jnp.where(ok[:, None, None], mom, eye))
     return jnp.where(ok[:, None, None], inv, (d / n0) * eye)
+
+
+def corrected_gradient(pairs: Pairs, w, phi, n0):
+    """``B_i sum_j (phi_j - phi_i) r_ij w_ij/|r_ij|^2`` ``(N, d)`` with the full moment matrix
+    ``B_i`` of :func:`correction_matrix`: exact for linear ``phi`` on any arrangement with
+    neighbours in ``d`` independent directions (a one-sided free-surface neighbourhood
+    included)."""
+    B = correction_matrix(pairs, w, n0)
+    c = pair_coefficients(pairs, w) * (pairs.gather(phi) - phi[:, None])
+    v = jnp.sum(c[..., None] * pairs.rij, axis=1)
+    return jnp.einsum("nde,ne->nd", B, v)
 
 
 def central_scales(pairs: Pairs, B):

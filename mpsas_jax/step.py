@@ -11,7 +11,7 @@ next an immutable :class:`Context` with its results:
    ``dt <= force_cfl sqrt(l0/|a|)`` may shorten the step here;
 4. pressure equation ``(lap - kappa) p^{n+1} = div u*/dt - kappa p* + sources`` (matrix-free CG,
    Dirichlet rows from ``effect.dirichlet``, boundary rules from ``effect.couplings``,
-   ``source_divergence``, ``boundary_rows`` and ``after_solve``);
+   ``diagonal``, ``source_divergence``, ``boundary_rows`` and ``after_solve``);
 5. correction ``material.correct`` (``u* - dt grad p^{n+1}``; the gas applies its conservative
    pressure force instead), then ``effect.after_correction``;
 6. ``effect.heating`` with the mid-step velocity, ``material.finish`` (density, pressure,
@@ -281,9 +281,14 @@ def _pressure_system(ctx):
         rows = e.boundary_rows(ctx, coupling, kappa, p_star)
         if rows is not None:
             rhs = jnp.where(rows[0], rows[1], rhs)
+    diagonal = kappa
+    for e in config.effects:
+        extra = e.diagonal(ctx)
+        if extra is not None:
+            diagonal = diagonal + extra * solid
     active = solid * (1.0 - dirichlet.astype(solid.dtype))
     system = PressureSystem(
-        j=ctx.pairs.j, coupling=coupling, kappa=kappa, active=active, rhs=rhs * active
+        j=ctx.pairs.j, coupling=coupling, kappa=diagonal, active=active, rhs=rhs * active
     )
     return system, dirichlet, active
 

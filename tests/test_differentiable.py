@@ -111,12 +111,24 @@ def test_adaptive_gas_gradient_is_the_derivative_of_the_run():
 
 @pytest.fixture(scope="module")
 def liquid_gradients():
-    """A short dam break (resolution 10, t = 0.05 s, 44 steps: free-surface rows, Neumann
-    wall rows, collisions, the CG adjoint) and a small resting tank (t = 0.02 s)."""
+    """A short dam break (resolution 10, t = 0.05 s, 44 steps: flagged free-surface rows,
+    Neumann wall rows, collisions, the CG adjoint) and a small resting tank with the
+    extrapolated surface and the corrected projection (t = 0.02 s: surface values from the
+    last step's gradient, the Robin diagonal, the corrected projection)."""
     out = {}
     for label, sc, t_end in (
         ("dam break", m.scenes.dam_break(resolution=10), 0.05),
-        ("tank", m.scenes.hydrostatic(resolution=8, width=0.1, depth=0.1), 0.02),
+        (
+            "tank",
+            m.scenes.hydrostatic(
+                resolution=8,
+                width=0.1,
+                depth=0.1,
+                surface="extrapolated",
+                corrected_projection=True,
+            ),
+            0.02,
+        ),
     ):
         sc = dataclasses.replace(sc, config=sc.config.replace(cg_tol=1e-12))
         names = ("gravity", "viscosity", "sound_speed")
@@ -146,7 +158,8 @@ def test_liquid_gradients_match_central_differences(liquid_gradients, label):
     """Gravity, viscosity and sound speed of the liquid, through positions and pressure: AD
     agrees with central differences at h = 1e-4 and 5e-5 relative. Measured relative
     differences: dam break gravity 1e-6 and 1.1e-5, viscosity 2.1e-5 and 4.1e-5, sound speed
-    1e-8 and 1.3e-7; tank 1e-10, 2.5e-5 and 1.5e-5, 1e-7; held to 6e-5 (1.5x the worst).
+    1e-8 and 1.3e-7; tank 1e-12, 3.2e-5, 1.4e-7 and 1.2e-6 (with the flagged surface it was
+    1e-10, 2.5e-5 and 1.5e-5, 1e-7); held to 6e-5 (1.5x the worst).
     Larger steps straddle the discrete events of the liquid (a free-surface flag, a
     collision): at h = 1e-3 relative the dam break's gravity difference is 9% off. Every one
     of these gradients was NaN before (the wall normal's norm at zero had an infinite

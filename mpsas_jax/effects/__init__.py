@@ -12,6 +12,9 @@ Hooks (``ctx`` is the per-step :class:`mpsas_jax.step.Context`):
   correction (``ctx.u_mid`` is the mid-step velocity, so pairwise work terms conserve energy).
 * ``pressure_source(ctx)``: extra right-hand side of the pressure equation, ``(N,)``.
 * ``dirichlet(ctx)``: particles held at ``p = 0`` (free surface), ``(N,)`` bool.
+* ``diagonal(ctx)``: an extra diagonal of the pressure operator (a Robin term), ``(N,)``.
+* ``number_density_reference(ctx)``: the rest number density the liquid's density-error
+  source measures against, ``(N,)``.
 * ``after_correction(ctx, u)``: velocity fix after the projection (collisions), ``(N, d)``.
 * ``update_state(ctx, new)``: advance fields the effect owns (the switch's ``alpha``).
 * ``max_dt(config, state, params)``: a step bound the effect needs (explicit diffusion).
@@ -33,6 +36,7 @@ from .heat import ArtificialConductivity as ArtificialConductivity
 from .heat import HeatConduction as HeatConduction
 from .materials import IdealGas as IdealGas
 from .materials import Liquid as Liquid
+from .surface import ExtrapolatedSurface as ExtrapolatedSurface
 
 __all__ = [
     "Effect",
@@ -45,6 +49,7 @@ __all__ = [
     "ArtificialConductivity",
     "HeatConduction",
     "FreeSurface",
+    "ExtrapolatedSurface",
     "Walls",
     "Collisions",
     "available_effects",
@@ -64,6 +69,7 @@ def available_effects() -> dict:
             ArtificialConductivity,
             HeatConduction,
             FreeSurface,
+            ExtrapolatedSurface,
             Walls,
             Collisions,
         )

@@ -43,6 +43,17 @@ class Effect:
     def dirichlet(self, ctx):
         return None
 
+    def diagonal(self, ctx):
+        """An extra diagonal ``(N,) >= 0`` of the pressure operator (a Robin boundary term;
+        None: none). It enters the operator only, not the ``kappa p*`` of the right-hand
+        side."""
+        return None
+
+    def number_density_reference(self, ctx):
+        """The rest number density ``(N,)`` the liquid's density-error source measures against
+        (None: the lattice's ``n0``)."""
+        return None
+
     def couplings(self, ctx, coupling, solid, dirichlet):
         """The pressure equation's pair couplings ``(N, K)`` and the rows that take part
         (``solid``, ``(N,)``), changed by a boundary rule."""

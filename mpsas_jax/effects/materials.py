@@ -192,6 +192,16 @@ class Liquid(Material):
 
     Attributes:
       clip_negative: clip ``p < 0`` after the solve (standard MPS practice).
+      current_density: measure the density error at ``x^n`` (``n^n - n_ref``) instead of at the
+        predicted positions ``x* = x^n + dt u*``. The divergence term already answers this
+        step's motion; at the predicted positions a resting liquid's ``x*`` is its ``x^n``
+        moved by ``g dt^2`` towards the floor, so the source pushes it every step.
+      corrected_projection: the projection's gradient is corrected by the moment matrix
+        (central scales, :func:`~mpsas_jax.operators.central_scales`), exact for a linear
+        pressure next to the free surface as well, with two changes that keep a resting
+        liquid in balance: the stabiliser's minimum is taken over moving neighbours only
+        (a wall above the water, clipped to ``p = 0``, would set it), and walls at ``p <= 0``
+        (above the water) are left out of the gradient.
     """
 
     params: ClassVar[Mapping[str, Any]] = MappingProxyType(
@@ -199,6 +209,8 @@ class Liquid(Material):
     )
 
     clip_negative: bool = True
+    current_density: bool = False
+    corrected_projection: bool = False
     stabilised_gradient = True
 
     def density(self, ctx):
@@ -211,13 +223,38 @@ class Liquid(Material):
         return jnp.full(p_star.shape, 1.0, p_star.dtype) / (ctx.dt * ctx.params.sound_speed) ** 2
 
     def pressure_source(self, ctx):
-        """``gamma_r (n* - n0)/(n0 dt^2)`` with ``n*`` the number density at the predicted
-        positions ``x* = x^n + dt u*`` (evaluated on the same pair table)."""
+        """``gamma_r (n* - n_ref)/(n0 dt^2)`` with ``n*`` the number density at the predicted
+        positions ``x* = x^n + dt u*`` (evaluated on the same pair table), or at ``x^n``
+        (``current_density``); ``n_ref`` is an effect's ``number_density_reference`` or
+        ``n0``."""
         c = ctx.config
-        _, r2 = ctx.pairs.advanced(ctx.u_star, ctx.dt)
-        w_star = jnp.where(ctx.pairs.valid, weight(r2, c.re_density * c.l0), 0.0)
-        n_star = jnp.sum(w_star, -1)
-        return ctx.params.relaxation * (n_star - c.n0) / (c.n0 * ctx.dt**2)
+        if self.current_density:
+            n_star = ctx.n
+        else:
+            _, r2 = ctx.pairs.advanced(ctx.u_star, ctx.dt)
+            w_star = jnp.where(ctx.pairs.valid, weight(r2, c.re_density * c.l0), 0.0)
+            n_star = jnp.sum(w_star, -1)
+        refs = [e.number_density_reference(ctx) for e in c.effects]
+        n_ref = next((r for r in refs if r is not None), c.n0)
+        return ctx.params.relaxation * (n_star - n_ref) / (c.n0 * ctx.dt**2)
+
+    def correct(self, ctx, u_star, p_new):
+        """``u* - dt <grad p^{n+1}>``: the stabilised MPS gradient, or (``corrected_projection``)
+        ``sum_j (p_j - p_hat_i) s_ij r_ij w_ij/r_ij^2`` with the central scales ``s_ij`` of
+        the moment matrix, ``p_hat_i`` the least of ``p_i`` and its moving neighbours'
+        pressures, and walls at ``p <= 0`` left out."""
+        if not self.corrected_projection:
+            return super().correct(ctx, u_star, p_new)
+        pairs = ctx.pairs
+        dry = ctx.fixed & (p_new <= 0)
+        w = ctx.w_g * (1.0 - pairs.gather(dry.astype(ctx.w_g.dtype)))
+        B = ops.correction_matrix(pairs, w, ctx.config.n0)
+        geometry = ops.PairGeometry.of(pairs, w, ctx.config.n0, scale=ops.central_scales(pairs, B))
+        p_j = pairs.gather(p_new)
+        near = (w > 0) & pairs.gather(ctx.moving)
+        p_hat = jnp.minimum(p_new, jnp.min(jnp.where(near, p_j, jnp.inf), axis=-1))
+        grad_p = jnp.sum((p_j - p_hat[:, None])[..., None] * geometry.g_i, axis=1)
+        return u_star - ctx.dt * grad_p
 
     def signal_speed(self, state, params):
         return jnp.zeros_like(state.density)

@@ -49,20 +49,52 @@ class HydrostaticReference:
     rho: float
 
 
+#: the free-surface models a liquid scene may use (``surface=``)
+SURFACES = ("flagged", "extrapolated")
+#: the density-error relaxation of the extrapolated surface: measured at ``x^n`` the error
+#: needs less of it (the resting tank is quietest at 0.01 of 0, 0.01 and 0.05)
+EXTRAPOLATED_RELAXATION = 0.01
+
+
+def _check_surface(surface, corrected_projection):
+    if surface not in SURFACES:
+        raise ValueError(
+            f"surface must be one of {SURFACES}, got {surface!r} (on the command line: "
+            "--set surface=extrapolated)"
+        )
+    return surface, check_flag("corrected_projection", corrected_projection)
+
+
 def _liquid_params(config, g, viscosity):
     """The liquid scenes' params: gravity ``(0, -g)``, and ``viscosity`` where the scene has
-    the term (``viscosity > 0``); the rest are the effects' defaults."""
+    the term (``viscosity > 0``); the rest are the effects' defaults (the relaxation of the
+    extrapolated surface: ``EXTRAPOLATED_RELAXATION``)."""
     given = dict(gravity=(0.0, -g))
     if config.has(fx.Viscosity):
         given["viscosity"] = viscosity
+    if config.has(fx.ExtrapolatedSurface):
+        given["relaxation"] = EXTRAPOLATED_RELAXATION
     return params_for(config.effects, Params(**given)).astype(np.float64)
 
 
-def _liquid_config(l0, dt_max, viscosity_on=True, hexagonal=True):
+def _liquid_config(
+    l0, dt_max, viscosity_on=True, hexagonal=True, surface="flagged", corrected_projection=False
+):
+    """The liquid scenes' configuration. ``surface="flagged"``: :class:`FreeSurface` (``p = 0``
+    on the particles the number-density test flags); ``"extrapolated"``:
+    :class:`ExtrapolatedSurface` (``p = 0`` half a row above the top particles, exact for a
+    linear pressure) with the density error measured at ``x^n`` (``Liquid.current_density``)
+    and a relaxation of ``EXTRAPOLATED_RELAXATION``."""
+    if surface == "extrapolated":
+        liquid = fx.Liquid(current_density=True, corrected_projection=corrected_projection)
+        surface_term = fx.ExtrapolatedSurface()
+    else:
+        liquid = fx.Liquid(corrected_projection=corrected_projection)
+        surface_term = fx.FreeSurface()
     effects = [
-        fx.Liquid(),
+        liquid,
         fx.Gravity(),
-        fx.FreeSurface(),
+        surface_term,
         fx.Walls(neumann=True),
         fx.Collisions(distance=0.8),
     ]
@@ -145,6 +177,8 @@ def dam_break(
     g: float = 9.81,
     t_end: float | None = None,
     hexagonal: bool = True,
+    surface: str = "flagged",
+    corrected_projection: bool = False,
 ) -> Scene:
     """Collapse of a water column (Martin & Moyce 1952; Koshizuka & Oka 1996).
 
@@ -162,6 +196,11 @@ def dam_break(
         lattice of liquid is not in a stable equilibrium: the periodic resting layer (no side
         walls) on the square lattice goes unstable by 0.6 s and the square tank by 0.3 s, the
         hexagonal ones hold (``experiments/hydrostatic_diagnosis.py``).
+      surface: ``"flagged"`` (default, :class:`~mpsas_jax.effects.FreeSurface`) or
+        ``"extrapolated"`` (:class:`~mpsas_jax.effects.ExtrapolatedSurface`, see
+        :func:`_liquid_config`): the pressure noise at ``T = 1`` falls from 0.11 to 0.03 ρga.
+      corrected_projection: :class:`~mpsas_jax.effects.Liquid`'s; in the dam break it throws
+        splash over the back wall (``docs/limitations.md``).
 
     The kernel unit is ``l0 = sqrt(dx dy)`` (the square lattice of the same particle area).
     """
@@ -177,6 +216,7 @@ def dam_break(
         _check_positive(nm, v)
     _check_resolution(resolution)
     hexagonal = check_flag("hexagonal", hexagonal)
+    surface, corrected_projection = _check_surface(surface, corrected_projection)
     if a > width or h > height:
         raise ValueError(
             f"the column {a} x {h} m does not fit in the tank {width} x {height} m; "
@@ -190,7 +230,7 @@ def dam_break(
     _, h_tank = lattice_rows(height, dx * ratio)
     u_ref = np.sqrt(2 * g * h_fluid)
     config = _liquid_config(
-        l0, dt_max=0.2 * l0 / u_ref, viscosity_on=viscosity > 0, hexagonal=hexagonal
+        l0, 0.2 * l0 / u_ref, viscosity > 0, hexagonal, surface, corrected_projection
     )
     check_memory(
         _tank_count(width, height, l0) + int(np.ceil(a * h / l0**2)),
@@ -214,6 +254,8 @@ def dam_break(
         viscosity=viscosity,
         g=g,
         hexagonal=bool(hexagonal),
+        surface=surface,
+        corrected_projection=corrected_projection,
     )
     return _tank_scene(
         "dam_break", tank=(w_tank, h_tank), fluid=(a, h_fluid), dx=dx, hexagonal=hexagonal,
@@ -229,6 +271,8 @@ def hydrostatic(
     g: float = 9.81,
     t_end: float = 1.0,
     hexagonal: bool = True,
+    surface: str = "flagged",
+    corrected_projection: bool = False,
 ) -> Scene:
     """Water at rest in a tank: the bottom pressure must settle at ``rho g H``.
 
@@ -237,11 +281,16 @@ def hydrostatic(
       resolution: particle rows over the depth (``dy = depth/resolution``; the width is rounded
         to whole columns of ``dx``).
       hexagonal: hexagonal lattice (default) or square (see :func:`dam_break`).
+      surface, corrected_projection: the free-surface model and the projection's gradient
+        (see :func:`dam_break`). ``surface="extrapolated", corrected_projection=True`` is the
+        quiet tank: its largest speed after the first second falls from 0.46 to about 0.02
+        ``sqrt(g H)`` (``docs/validation.md``).
     """
     for nm, v in (("width", width), ("depth", depth), ("g", g), ("t_end", t_end)):
         _check_positive(nm, v)
     _check_resolution(resolution)
     hexagonal = check_flag("hexagonal", hexagonal)
+    surface, corrected_projection = _check_surface(surface, corrected_projection)
     ratio, l0_dx = _spacing(hexagonal)
     dy = depth / resolution
     dx = dy / ratio
@@ -250,7 +299,7 @@ def hydrostatic(
     _, h_tank = lattice_rows(1.5 * depth, dy)
     u_ref = np.sqrt(g * depth)
     config = _liquid_config(
-        l0, dt_max=0.2 * l0 / u_ref, viscosity_on=viscosity > 0, hexagonal=hexagonal
+        l0, 0.2 * l0 / u_ref, viscosity > 0, hexagonal, surface, corrected_projection
     )
     check_memory(
         _tank_count(width, 1.5 * depth, l0) + int(np.ceil(width * depth / l0**2)),
@@ -266,6 +315,8 @@ def hydrostatic(
         viscosity=viscosity,
         g=g,
         hexagonal=bool(hexagonal),
+        surface=surface,
+        corrected_projection=corrected_projection,
     )
     return _tank_scene(
         "hydrostatic", tank=(w_tank, h_tank), fluid=(w_tank, depth), dx=dx, hexagonal=hexagonal,
