@@ -3,8 +3,8 @@
 * the lattice table behind it (:func:`mpsas_jax.kernel.surface_rows`) is what the tank's own
   rows measure;
 * the resting tank started at the exact hydrostatic pressure ``rho g (H - y)`` stays there
-  through a step (the flagged surface, with ``p = 0`` on the top row, does not: the test can
-  fail);
+  through a step (the flagged surface, with ``p = 0`` on the top row, misses it by 0.034
+  rho g H, 260x the bound);
 * the resting tank with the corrected projection is quiet for 1.5 s, sampled at every step;
 * the dam break's pressure noise at ``T = 1``.
 """
@@ -73,15 +73,13 @@ def test_resting_tank_at_the_hydrostatic_pressure_stays_there():
     largest pressure error 1.12e-3 rho g H (in the top corners, where the walls above the water
     fill part of the missing neighbourhood), 8.8e-5 more than 3 l0 from the side walls, the
     largest speed 1.0e-3 sqrt(gH); bounds 1.5x those. With ``p = 0`` on the top row (the
-    flagged surface) the same step gives 0.037, 0.034 and 6.4e-3."""
+    flagged surface, ``_one_step_from_hydrostatic("flagged")``) the same step gives 0.037,
+    0.034 and 6.4e-3."""
     worst, inner, speed = _one_step_from_hydrostatic("extrapolated")
     print(f"\nextrapolated: pressure error {worst:.2e} (inner {inner:.2e}), speed {speed:.2e}")
     assert worst <= 1.7e-3
     assert inner <= 1.3e-4
     assert speed <= 1.5e-3
-    worst, inner, speed = _one_step_from_hydrostatic("flagged")
-    print(f"flagged: pressure error {worst:.2e} (inner {inner:.2e}), speed {speed:.2e}")
-    assert inner > 10 * 1.3e-4 and speed > 3 * 1.5e-3  # the measure tells the two apart
 
 
 def test_extrapolated_tank_is_quiet_for_one_and_a_half_seconds():

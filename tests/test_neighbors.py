@@ -55,18 +55,19 @@ def test_overflow_reallocation_reproduces_ample_capacity_run(dtype):
     scene = m.scenes.shock_tube(left=(1.0, 1.0, 1.0), right=(1.0, -1.0, 1.0), resolution=60)
     tight = scene.replace(config=scene.config.replace(capacity_multiplier=1.0, chunk_steps=10))
     ample = scene.replace(config=scene.config.replace(capacity_multiplier=3.0, chunk_steps=10))
-    r_t = m.simulate(tight, 0.08, dtype=dtype)
-    r_a = m.simulate(ample, 0.08, dtype=dtype)
+    # to t = 0.05 (29 steps): two reallocations, and the gas is compressed to 2.07
+    r_t = m.simulate(tight, 0.05, dtype=dtype)
+    r_a = m.simulate(ample, 0.05, dtype=dtype)
     assert r_t.stats["reallocations"] >= 1
     assert r_a.stats["reallocations"] == 0
     assert r_t.stats["steps"] == r_a.stats["steps"]
     # Same pairs, same arithmetic order; only the number of zero padding slots differs, which
     # can change XLA's reduction tree, hence a few ulps rather than bitwise.
-    # float64: the logic, to round-off. float32: the few-ulp differences of the reduction
-    # order accumulate over the run; the worst particle ends 2.3e-5 apart in u_x (measured;
-    # 1.2-1.8e-5 on earlier builds), in the incoming gas at |u| = 1, so the bound is 1.5x the
-    # largest of those: a wrong reallocation (a missed pair) changes the state by O(1e-2)
-    tol = tol_for(dtype, 1e-12, 3.5e-5)
+    # float64: the logic, to round-off (2e-14 measured). float32: the few-ulp differences of
+    # the reduction order accumulate over the run; the worst value ends 7.2e-6 apart (measured
+    # at t = 0.05; 2.3e-5 at t = 0.08), so the bound is 1.5x that: a wrong reallocation (a
+    # missed pair) changes the state by O(1e-2)
+    tol = tol_for(dtype, 1e-12, 1.1e-5)
     for f in ("position", "velocity", "density", "pressure"):
         np.testing.assert_allclose(getattr(r_t.state, f), getattr(r_a.state, f), rtol=tol, atol=tol)
     assert float(r_t.state.density.max()) > 1.5  # it did compress
