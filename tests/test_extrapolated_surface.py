@@ -125,3 +125,19 @@ def test_dam_break_pressure_is_smooth_with_the_extrapolated_surface():
     noise = pressure_noise(r.state, scene) / (scene.params.rest_density * ref.g * ref.a)
     print(f"\ndam break, extrapolated surface: pressure noise at T = 1 {noise:.4f} rho g a")
     assert noise <= 0.045
+
+
+def test_extrapolated_tank_runs_in_float32():
+    """The same tank in float32 to t = 0.25 s stays float32 and at rest. Measured: largest
+    speed 4.751e-3 sqrt(gH) and the bottom row at 1.00523 of hydrostatic (float64: 4.750e-3
+    and 1.00523); bounds 1.5x the speed and the pressure's deviation. A numpy scalar in the
+    surface's table would promote the step to float64, and the run would fail to trace."""
+    scene = m.scenes.hydrostatic(surface="extrapolated", corrected_projection=True)
+    r = m.simulate(scene, 0.25, dtype="float32")
+    assert r.state.position.dtype == np.float32 and r.state.pressure.dtype == np.float32
+    ref = scene.reference
+    fluid = np.asarray(r.state.kind) == m.FLUID
+    speed = np.sqrt(np.sum(np.asarray(r.state.velocity, np.float64)[fluid] ** 2, -1)).max()
+    pb = bottom_pressure(r.state, scene) / hydrostatic_bottom_pressure(r.state, scene)
+    assert speed / np.sqrt(ref.g * ref.depth) <= 7.1e-3
+    assert abs(pb - 1.0) <= 7.8e-3

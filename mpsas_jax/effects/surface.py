@@ -45,7 +45,8 @@ class ExtrapolatedSurface(Effect):
     def _table(self, config):
         rows = surface_rows(config.dim, config.re_laplacian, config.re_density, config.hexagonal)
         phi, depth, n = (np.array(v) for v in zip(*rows))
-        return phi[::-1], depth[::-1], n[::-1], 0.5 * (phi[0] + phi[1]), depth[0]
+        # Python floats (weakly typed): a numpy scalar would promote a float32 run to float64
+        return phi[::-1], depth[::-1], n[::-1], float(0.5 * (phi[0] + phi[1])), float(depth[0])
 
     def prepare(self, ctx):
         """``(robin, surface, p_s, n_ref)`` ``(N,)`` each."""
@@ -55,6 +56,7 @@ class ExtrapolatedSurface(Effect):
         coef = (full / c.n0_laplacian) * ctx.w_l
         phi = 1.0 - jnp.sum(coef, -1) / full
         moment = -jnp.einsum("nk,nkd->nd", coef, ctx.pairs.rij)
+        phi_t, depth_t, n_t = (jnp.asarray(v, phi.dtype) for v in (phi_t, depth_t, n_t))
         depth = jnp.interp(phi, phi_t, depth_t) * c.l0
         n_ref = jnp.interp(phi, phi_t, n_t) * c.n0
         surface = ctx.moving & (phi >= phi_mid)
