@@ -49,7 +49,8 @@ class ExtrapolatedSurface(Effect):
         return phi[::-1], depth[::-1], n[::-1], float(0.5 * (phi[0] + phi[1])), float(depth[0])
 
     def prepare(self, ctx):
-        """``(robin, surface, p_s, n_ref)`` ``(N,)`` each."""
+        """``(robin, surface, p_s, n_ref, carried)`` ``(N,)`` each; ``carried = sum_s c_is p_s``
+        (the pressure equation's couplings ``c``)."""
         c = ctx.config
         phi_t, depth_t, n_t, phi_mid, depth_0 = self._table(c)
         full = 2 * c.dim / c.lam
@@ -65,7 +66,8 @@ class ExtrapolatedSurface(Effect):
         p_s = jnp.where(surface, depth_0 * c.l0 * jnp.maximum(0.0, -normal_gradient), 0.0)
         inner = ctx.moving & ~surface
         robin = jnp.where(inner, ops.safe_norm(moment) / jnp.where(inner, depth, 1.0), 0.0)
-        return robin, surface, p_s, n_ref
+        carried = jnp.where(ctx.moving, jnp.sum(coef * ctx.pairs.gather(p_s), -1), 0.0)
+        return robin, surface, p_s, n_ref, carried
 
     def dirichlet(self, ctx):
         return ctx.prepared[self][1]
@@ -75,14 +77,11 @@ class ExtrapolatedSurface(Effect):
 
     def pressure_source(self, ctx):
         """The surface values carried into the rows next to them: ``sum_s c_is p_s``."""
-        c = ctx.config
-        coef = (2 * c.dim / (c.lam * c.n0_laplacian)) * ctx.w_l
-        p_s = ctx.prepared[self][2]
-        return jnp.where(ctx.moving, jnp.sum(coef * ctx.pairs.gather(p_s), -1), 0.0)
+        return ctx.prepared[self][4]
 
     def number_density_reference(self, ctx):
         return ctx.prepared[self][3]
 
     def after_solve(self, ctx, p_new, active, dirichlet):
-        _, surface, p_s, _ = ctx.prepared[self]
+        _, surface, p_s, _, _ = ctx.prepared[self]
         return jnp.where(surface, p_s, p_new)
