@@ -5,6 +5,7 @@ flow and incompressible free-surface flow with one Lagrangian particle algorithm
 prediction, a matrix-free Helmholtz pressure equation solved by CG, and a correction.
 """
 
+from . import blast as blast
 from . import differentiable as differentiable
 from . import effects as effects
 from . import io as io
@@ -18,6 +19,8 @@ from .caches import clear_caches as clear_caches
 from .config import Config as Config
 from .errors import CGConvergenceWarning as CGConvergenceWarning
 from .errors import SimulationError as SimulationError
+from .kernel import MPSWeight as MPSWeight
+from .kernel import WendlandWeight as WendlandWeight
 from .kernel import lattice_constants as lattice_constants
 from .kernel import weight as weight
 from .neighbors import Domain as Domain

@@ -61,6 +61,7 @@ def _summary(scene, result, out: Path) -> dict:
         "stats": result.stats,
     }
     ref = scene.reference
+    from .blast import NohProblem, SedovProblem
     from .riemann import RiemannProblem
     from .scenes.liquid import DamBreakReference, HydrostaticReference
 
@@ -76,6 +77,8 @@ def _summary(scene, result, out: Path) -> dict:
             "points": fe["points"],
         }
         summary["front"] = {"t": fe["times"].tolist(), "Z": fe["fronts"].tolist()}
+    elif isinstance(ref, (SedovProblem, NohProblem)):
+        summary["errors"] = _blast_errors(scene, result)
     elif isinstance(ref, HydrostaticReference):
         pb, exact = val.bottom_pressure(st, scene), val.hydrostatic_bottom_pressure(st, scene)
         summary["errors"] = {
@@ -84,6 +87,27 @@ def _summary(scene, result, out: Path) -> dict:
             "relative_error": (pb - exact) / exact,
         }
     return summary
+
+
+def _blast_errors(scene, result) -> dict:
+    """Shock radius (whole and per 45-degree sector) against the exact one, energy drift."""
+    import numpy as np
+
+    from . import blast
+
+    last, first = result.frames[-1], result.frames[0]
+    exact = float(scene.reference.shock_radius(last.time))
+    sectors = blast.shock_radius(last, scene, sectors=8)
+    e0 = blast.total_energy(first, scene)
+    return {
+        "shock_radius": blast.shock_radius(last, scene),
+        "shock_radius_exact": exact,
+        "shock_radius_relative_error": blast.shock_radius(last, scene) / exact - 1.0,
+        "sector_radius_relative_std": float(np.std(sectors) / np.mean(sectors)),
+        "energy_drift": blast.total_energy(last, scene) / e0 - 1.0,
+        "min_density": float(np.min(last.density)),
+        "min_pressure": float(np.min(last.pressure)),
+    }
 
 
 def _pictures(scene, result, out: Path) -> list[str]:
@@ -95,6 +119,7 @@ def _pictures(scene, result, out: Path) -> list[str]:
 
     from . import plot
     from . import validation as val
+    from .blast import NohProblem, SedovProblem
     from .riemann import RiemannProblem
     from .scenes.liquid import DamBreakReference
 
@@ -104,6 +129,12 @@ def _pictures(scene, result, out: Path) -> list[str]:
         fig = plot.profiles(result.state, ref)
         fig.savefig(out / "profiles.png", dpi=110)
         files.append("profiles.png")
+    elif isinstance(ref, (SedovProblem, NohProblem)):
+        fig = plot.radial_profiles(result.frames[-1], scene)
+        fig.savefig(out / "profiles.png", dpi=110)
+        fig = plot.scatter(result.frames[-1], "density")
+        fig.savefig(out / "snapshots.png", dpi=100)
+        files += ["profiles.png", "snapshots.png"]
     else:
         frames = result.frames
         picks = sorted(set(np.linspace(0, len(frames) - 1, min(4, len(frames))).astype(int)))

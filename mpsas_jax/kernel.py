@@ -6,16 +6,28 @@ Koshizuka & Oka (1996), Nucl. Sci. Eng. 123, 421-434:
 
 ``n0 = sum_j w(|r_j|)`` and ``lambda = sum_j |r_j|^2 w(|r_j|) / sum_j w(|r_j|)`` are measured once
 on a perfect square (2D) or cubic (3D) lattice of spacing ``l0`` around a particle at the origin.
+
+The gas may use another weight for its own operators: :class:`MPSWeight` (the one above) or
+:class:`WendlandWeight`, the MPS weight whose gradient is the SPH gradient of Wendland's C2
+kernel (smooth, zero at ``r = 0``).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["weight", "lattice_constants", "compression_response", "surface_rows"]
+__all__ = [
+    "weight",
+    "MPSWeight",
+    "WendlandWeight",
+    "lattice_constants",
+    "compression_response",
+    "surface_rows",
+]
 
 
 def weight(r2, re):
@@ -31,6 +43,52 @@ def weight(r2, re):
     inside = (r2 > 0) & (r2 < re * re)
     safe_r2 = jnp.where(inside, r2, 1.0)
     return jnp.where(inside, re / jnp.sqrt(safe_r2) - 1.0, 0.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class MPSWeight:
+    """The MPS weight ``w = re/r - 1`` (Koshizuka & Oka 1996) as a gas kernel: :func:`weight`.
+    Singular at ``r = 0``, so that close pairs repel strongly."""
+
+    def __call__(self, r2, re):
+        return weight(r2, re)
+
+    def lattice_sum(self, dim: int, re_over_l0: float) -> float:
+        """``n0``: the weights' sum on the square (cubic) lattice of unit spacing."""
+        return lattice_constants(dim, re_over_l0)[0]
+
+
+@dataclasses.dataclass(frozen=True)
+class WendlandWeight:
+    """``w = (r/re)^2 (1 - r/re)^3``: the MPS weight whose gradient is SPH's with Wendland's
+    C2 kernel ``W = (1 - q)^4 (1 + 4q)`` (Wendland 1995; Dehnen & Aly 2012), ``q = r/re``.
+
+    Every first-derivative MPS operator sums ``(phi_j - phi_i) r_ij w_ij / r_ij^2``; SPH's
+    gradient sums ``V_j (phi_j - phi_i) W'(r_ij) r_ij / r_ij``, so the two agree for
+    ``w = -r W'(r)`` up to a constant, here ``w = -r W'(r)/20``. The constant cancels
+    in the corrected operators and in ``n0``. Unlike ``re/r - 1`` the weight is smooth and
+    vanishes at ``r = 0`` and ``r = re``: a compressed lattice has no stiff close-range
+    repulsion to buckle against. The gas's transverse instability behind Sod's shock goes
+    with it (``docs/validation.md``).
+    """
+
+    def __call__(self, r2, re):
+        inside = (r2 > 0) & (r2 < re * re)
+        q = jnp.sqrt(jnp.where(inside, r2, 1.0)) / re
+        return jnp.where(inside, q * q * (1.0 - q) ** 3, 0.0)
+
+    def lattice_sum(self, dim: int, re_over_l0: float) -> float:
+        """``n0``: the weights' sum on the square (cubic) lattice of unit spacing."""
+        return _wendland_sum(dim, float(re_over_l0))
+
+
+@functools.lru_cache(maxsize=64)
+def _wendland_sum(dim: int, re_over_l0: float) -> float:
+    m = int(np.ceil(re_over_l0)) + 1
+    axes = [np.arange(-m, m + 1, dtype=np.float64)] * dim
+    r = np.sqrt((np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, dim) ** 2).sum(-1))
+    q = r[(r > 0) & (r < re_over_l0)] / re_over_l0
+    return float(np.sum(q * q * (1.0 - q) ** 3))
 
 
 @functools.lru_cache(maxsize=64)

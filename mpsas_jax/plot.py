@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["scatter", "profiles", "front_plot", "animate", "FIELDS"]
+__all__ = ["scatter", "profiles", "radial_profiles", "front_plot", "animate", "FIELDS"]
 
 FIELDS = ("pressure", "speed", "density", "velocity_x", "velocity_y", "kind")
 
@@ -93,6 +93,40 @@ def profiles(state, problem, *, t=None, fields=("density", "velocity", "pressure
         ax.set_title(name)
     np.atleast_1d(axes)[0].legend(fontsize=8)
     fig.suptitle(f"{problem.name}, t = {t:.4g}")
+    fig.tight_layout()
+    return fig
+
+
+def radial_profiles(frame, scene, *, fields=("density", "radial_velocity", "pressure")):
+    """A blast's particles against the radius (dots) with the exact solution (line): density,
+    radial velocity and pressure (:mod:`mpsas_jax.blast`)."""
+    import matplotlib.pyplot as plt
+
+    prob = scene.reference
+    t = float(np.asarray(frame.time))
+    fluid = np.asarray(frame.kind) == 0
+    x = np.asarray(frame.position)[fluid]
+    r = np.sqrt(np.sum(x**2, -1))
+    u = np.asarray(frame.velocity)[fluid]
+    vals = {
+        "density": np.asarray(frame.density)[fluid],
+        "radial_velocity": np.sum(u * x, -1) / np.where(r > 0, r, 1.0),
+        "pressure": np.asarray(frame.pressure)[fluid],
+    }
+    r_max = 1.6 * float(prob.shock_radius(t))
+    re = np.linspace(1e-4 * r_max, r_max, 800)
+    rho_e, speed_e, p_e = prob.sample(re, t)
+    sign = -1.0 if type(prob).__name__ == "NohProblem" else 1.0  # Noh's inflow points inwards
+    exact = {"density": rho_e, "radial_velocity": sign * speed_e, "pressure": p_e}
+    fig, axes = plt.subplots(1, len(fields), figsize=(4 * len(fields), 3.4))
+    near = r <= r_max
+    for ax, name in zip(np.atleast_1d(axes), fields):
+        ax.plot(r[near], vals[name][near], ".", ms=2.5, alpha=0.6, label="MPS-AS")
+        ax.plot(re, exact[name], "k-", lw=1, label="exact")
+        ax.set_xlabel("r")
+        ax.set_title(name.replace("_", " "))
+    np.atleast_1d(axes)[0].legend(fontsize=8)
+    fig.suptitle(f"{scene.name}, t = {t:.4g}")
     fig.tight_layout()
     return fig
 

@@ -231,3 +231,18 @@ def test_a_failed_run_exits_1_and_saves_its_last_good_state(tmp_path, monkeypatc
     assert "simulation failed" in err and "CG did not converge" in err
     good = load_state(out / "last_good.npz")
     assert float(good.time) == 0.0 and np.all(np.isfinite(good.position))
+
+
+def test_blast_scenes_run_from_the_command_line(tmp_path):
+    """``mpsas run sedov`` (coarse; ``noh`` shares the summary and pictures): the summary holds
+    the shock radius against the exact one, the energy drift and the smallest density and
+    pressure; the pictures are the radial profiles and a density scatter."""
+    out = tmp_path / "sedov"
+    args = ["run", "sedov", "--set", "resolution=16", "--t-end", "0.02", "--out", str(out)]
+    assert main(args) == 0
+    err = json.loads((out / "summary.json").read_text())["errors"]
+    assert err["shock_radius"] > 0 and err["shock_radius_exact"] > 0
+    assert abs(err["energy_drift"]) < 1e-12
+    assert err["min_density"] > 0 and err["min_pressure"] > 0
+    for name in ("profiles.png", "snapshots.png"):
+        assert (out / name).stat().st_size > 1000

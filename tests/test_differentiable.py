@@ -302,7 +302,7 @@ def _theil_sen(x, y):
     return float(np.median(s))
 
 
-@pytest.mark.slow
+@pytest.mark.long
 def test_gradient_over_a_full_sod_run_is_finite_and_informative():
     """Sod with 50 particles along the tube to t = 0.2, 100 fixed steps: back-propagating
     through the whole run neither blows up nor vanishes. The gradient of the density error

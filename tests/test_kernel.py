@@ -38,3 +38,28 @@ def test_weight_gradient_finite_at_zero():
 def test_bad_radius_raises():
     with pytest.raises(ValueError, match="re/l0 must be > 0"):
         lattice_constants(2, -1.0)
+
+
+def test_wendland_weight_is_r_times_the_c2_kernel_slope():
+    """``WendlandWeight`` is ``-r W'(r)/20`` for Wendland's C2 ``W = (1-q)^4 (1+4q)``
+    (checked against jax's derivative of W), 0 at ``r = 0`` and from ``re`` on, with a finite
+    derivative at 0; its ``lattice_sum`` is the sum over the square lattice."""
+    from mpsas_jax.kernel import MPSWeight, WendlandWeight
+
+    re = 3.0
+    r = jnp.array([0.3, 1.0, 1.7, 2.5, 2.99])
+
+    def big_w(x):
+        q = x / re
+        return (1 - q) ** 4 * (1 + 4 * q)
+
+    slope = jax.vmap(jax.grad(big_w))(r)
+    np.testing.assert_allclose(WendlandWeight()(r**2, re), -r * slope / 20, rtol=1e-12)
+    assert float(WendlandWeight()(jnp.array(0.0), re)) == 0.0
+    assert float(WendlandWeight()(jnp.array(re**2), re)) == 0.0
+    assert np.isfinite(float(jax.grad(lambda x: WendlandWeight()(x, re))(0.0)))
+    pts = np.stack(np.meshgrid(np.arange(-4, 5), np.arange(-4, 5)), -1).reshape(-1, 2)
+    r2 = (pts**2).sum(-1).astype(float)
+    expected = float(np.sum(WendlandWeight()(jnp.asarray(r2), re)))
+    assert WendlandWeight().lattice_sum(2, re) == pytest.approx(expected, rel=1e-12)
+    assert MPSWeight().lattice_sum(2, 2.1) == lattice_constants(2, 2.1)[0]

@@ -119,7 +119,7 @@ def long_tank_run():
     return scene, r, t, pb, speed
 
 
-@pytest.mark.slow
+@pytest.mark.long
 def test_hydrostatic_tank_ten_seconds_without_drift(long_tank_run):
     """A long run: the default tank for 10 s. Nothing is NaN, no particle gets through
     a wall, and the bottom pressure does not drift: its mean over the last 5 s is within 5% of
@@ -156,7 +156,7 @@ def test_hydrostatic_tank_ten_seconds_without_drift(long_tank_run):
     assert abs(10.0 * slope) <= 0.095
 
 
-@pytest.mark.slow
+@pytest.mark.long
 @pytest.mark.xfail(
     strict=True,
     reason="known defect (docs/limitations.md): particle-scale noise grows under the "
@@ -209,7 +209,7 @@ def _inside_the_tank(scene, frames, width, dx):
     return worst
 
 
-@pytest.mark.slow
+@pytest.mark.long
 def test_dam_break_runs_to_T10_through_impact_and_sloshing():
     """A long run: the default dam break (resolution 20) to ``T = t sqrt(2g/a) = 10``,
     through the impact on the far wall (T ~ 3.2), the run-up of the jet along it and its fall

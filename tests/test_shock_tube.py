@@ -1,4 +1,4 @@
-"""Shock tubes against the exact Riemann solution (issue: compressible flow).
+"""Shock tubes against the exact Riemann solution.
 
 Float64 (conftest). The default Sod run is the accuracy test; the hard cases check
 stability, positivity, conservation and CG convergence at a modest resolution.
@@ -66,6 +66,22 @@ def test_sod_l1_density_converges_up_to_the_default_resolution(sod):
     assert l1[25] <= 0.032 and l1[50] <= 0.019
     order = np.polyfit(np.log(1.0 / res), np.log(err), 1)[0]  # err ~ l0^order
     assert order >= 0.6, order  # measured 0.68
+
+
+def test_sod_with_the_wendland_weight_is_more_accurate_and_stays_on_its_lattice():
+    """``shock_tube(kernel="wendland")``, i.e. ``IdealGas(kernel=WendlandWeight(), radius=3.0)``,
+    on Sod at the default 100 particles along the tube: measured L1(rho) 0.00896 against the
+    MPS weight's 0.01122, held 10% above; the largest transverse speed 1.3e-12 against 0.0076
+    with the MPS weight (held to 1e-9). Its convergence (0.0151 / 0.0090 / 0.0055 / 0.0035 at
+    50 / 100 / 200 / 400) is in ``experiments/gas_kernels.json``."""
+    sc = m.scenes.shock_tube(kernel="wendland")
+    assert sc.config.material == m.effects.IdealGas(kernel=m.WendlandWeight(), radius=3.0)
+    st = m.simulate(sc, 0.2).state
+    l1 = shock_tube_errors(st, sc)["l1_density"]
+    vy = float(np.abs(np.asarray(st.velocity)[np.asarray(st.kind) == m.FLUID, 1]).max())
+    print(f"Wendland 3.0 at 100: L1 {l1:.5f}, transverse {vy:.2e}")
+    assert l1 <= 0.0099
+    assert vy <= 1e-9
 
 
 HARD = {

@@ -74,7 +74,7 @@ def test_params_are_those_of_the_scene_effects():
 
 
 def test_scenes_available_and_unknown():
-    assert m.scenes.available() == ["dam_break", "hydrostatic", "shock_tube"]
+    assert m.scenes.available() == ["dam_break", "hydrostatic", "noh", "sedov", "shock_tube"]
     with pytest.raises(ValueError, match="valid scenes are"):
         m.scenes.get("nope")
 

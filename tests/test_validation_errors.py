@@ -1,4 +1,4 @@
-"""Bad input gets a clear ValueError before anything is compiled (issue: reliability)."""
+"""Bad input gets a clear ValueError before anything is compiled."""
 
 import numpy as np
 import pytest

@@ -10,7 +10,7 @@ from typing import Any, ClassVar
 import jax.numpy as jnp
 
 from .. import operators as ops
-from ..kernel import compression_response, lattice_constants, weight
+from ..kernel import MPSWeight, compression_response, weight
 from .base import Material
 
 __all__ = ["IdealGas", "Liquid"]
@@ -58,6 +58,13 @@ class IdealGas(Material):
         answers the gas against it like a mirror. With False they keep their initial state;
         LeBlanc's light gas (P = 1e-10 initially) then heats and pushes against a block still
         at 1e-10 until a particle crosses it.
+      kernel: the weight of the gas's own operators, ``w(r; re)`` with ``re = radius l0``:
+        :class:`~mpsas_jax.kernel.MPSWeight` (``re/r - 1``, default) or
+        :class:`~mpsas_jax.kernel.WendlandWeight` (smooth, zero at ``r = 0``; with
+        ``radius=3.0`` Sod's L1(rho) is 0.0090 / 0.0055 / 0.0035 at 100 / 200 / 400 particles
+        along the tube against 0.0112 / 0.0102 / 0.0083, but LeBlanc's light gas then runs
+        through the closed end: ``experiments/gas_kernels.json``). The pressure equation's
+        Laplacian keeps the MPS weight of ``Config.re_laplacian``.
       continuity: evolve the density by the continuity equation (True, default) or sum it as
         ``rho_i = sum_j m_j w_ij / (n0 l0^d)`` (False). The number density over-counts a 1D
         compression by ``re sum(1/r)/(2 n0)`` (1.42 at ``re = 2.1 l0``), so summation density
@@ -75,6 +82,7 @@ class IdealGas(Material):
     answering_walls: bool = True
     adaptive: bool = False
     max_radius: float = 4.5
+    kernel: Any = MPSWeight()
     stabilised_gradient = False
     volume_weighted = True
 
@@ -84,7 +92,7 @@ class IdealGas(Material):
 
     def n0(self, dim) -> float:
         """Lattice number density of the gas's kernel (normalises the uncorrected operators)."""
-        return lattice_constants(dim, self.radius)[0]
+        return self.kernel.lattice_sum(dim, self.radius)
 
     def pair_weights(self, ctx):
         """The gas's own kernel ``w(r_ij; re)``: ``re = radius l0`` (default 3.5 l0: a gas
@@ -99,7 +107,7 @@ class IdealGas(Material):
             re = 0.5 * (re_i[:, None] + ctx.pairs.gather(re_i))
         else:
             re = self.radius * c.l0
-        w = jnp.where(ctx.pairs.valid, weight(ctx.pairs.r2, re), 0.0)
+        w = jnp.where(ctx.pairs.valid, self.kernel(ctx.pairs.r2, re), 0.0)
         return w if ctx.include is None else w * ctx.pairs.gather(ctx.include)
 
     def density(self, ctx):

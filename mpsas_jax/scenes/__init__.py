@@ -5,6 +5,8 @@ from __future__ import annotations
 from .base import Scene as Scene
 from .base import make_state as make_state
 from .base import strip_lattice as strip_lattice
+from .blast import noh as noh
+from .blast import sedov as sedov
 from .gas import shock_tube as shock_tube
 from .gas import shock_tube_for as shock_tube_for
 from .liquid import DamBreakReference as DamBreakReference
@@ -12,7 +14,13 @@ from .liquid import HydrostaticReference as HydrostaticReference
 from .liquid import dam_break as dam_break
 from .liquid import hydrostatic as hydrostatic
 
-_BUILDERS = {"shock_tube": shock_tube, "dam_break": dam_break, "hydrostatic": hydrostatic}
+_BUILDERS = {
+    "shock_tube": shock_tube,
+    "dam_break": dam_break,
+    "hydrostatic": hydrostatic,
+    "sedov": sedov,
+    "noh": noh,
+}
 
 
 def available() -> list[str]:

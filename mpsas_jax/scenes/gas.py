@@ -6,13 +6,29 @@ import numpy as np
 
 from .. import effects as fx
 from ..config import Config
+from ..kernel import MPSWeight, WendlandWeight
 from ..neighbors import Domain
 from ..resources import check_memory
 from ..riemann import RiemannProblem
 from ..state import FLUID, WALL, Params
 from .base import Scene, check_flag, make_state, strip_lattice
 
-__all__ = ["shock_tube", "shock_tube_for"]
+__all__ = ["shock_tube", "shock_tube_for", "GAS_KERNELS", "gas_material"]
+
+#: the gas kernels a scene may use (``kernel=``): the weight and its radius in ``l0``
+GAS_KERNELS = {"mps": (MPSWeight(), 3.5), "wendland": (WendlandWeight(), 3.0)}
+
+
+def gas_material(kernel: str = "mps") -> fx.IdealGas:
+    """``IdealGas`` with the kernel named ``kernel`` (:data:`GAS_KERNELS`): ``"mps"`` is
+    ``re/r - 1`` at 3.5 l0 (the default), ``"wendland"`` the Wendland weight at 3.0 l0."""
+    if kernel not in GAS_KERNELS:
+        raise ValueError(
+            f"kernel must be one of {sorted(GAS_KERNELS)}, got {kernel!r} (on the command "
+            "line: --set kernel=wendland)"
+        )
+    weight, radius = GAS_KERNELS[kernel]
+    return fx.IdealGas(kernel=weight, radius=radius)
 
 
 def shock_tube(
@@ -27,6 +43,7 @@ def shock_tube(
     wall_layers: int = 4,
     t_end: float | None = None,
     heat_conduction: bool = False,
+    kernel: str = "mps",
     name: str = "shock_tube",
 ) -> Scene:
     """A Riemann problem as a 2D particle strip (defaults: Sod 1978).
@@ -56,6 +73,7 @@ def shock_tube(
       hexagonal: hexagonal (default) or square lattice.
       t_end: end time (default 0.2, the Sod convention).
       heat_conduction: add the ``HeatConduction`` effect.
+      kernel: the gas's kernel, ``"mps"`` (default) or ``"wendland"`` (:func:`gas_material`).
     """
     prob = RiemannProblem(
         left=tuple(left),
@@ -76,7 +94,8 @@ def shock_tube(
     n_gas = resolution + ext_l + ext_r
     dy = dx * np.sqrt(3.0) / 2.0 if hexagonal else dx  # row spacing (as strip_lattice)
     l0 = float(np.sqrt(dx * dy))  # the square lattice of the same particle volume
-    effects = [fx.IdealGas(), fx.ArtificialViscosity(), fx.ArtificialConductivity(), fx.Walls()]
+    effects = [gas_material(kernel), fx.ArtificialViscosity(), fx.ArtificialConductivity()]
+    effects.append(fx.Walls())
     if heat_conduction:
         effects.append(fx.HeatConduction())
     config = Config(dim=2, l0=l0, effects=tuple(effects), cfl=0.25, dt_max=1.0)
@@ -103,6 +122,7 @@ def shock_tube(
             resolution=int(resolution),
             rows=int(rows),
             hexagonal=bool(hexagonal),
+            kernel=str(kernel),
         ),
     )
 

@@ -1,0 +1,153 @@
+"""The gas's own kernel: the MPS weight against the Wendland-equivalent weight on Sod's problem.
+
+For each kernel (``IdealGas(kernel=..., radius=...)``: the default ``MPSWeight`` at 3.5 l0, and
+``WendlandWeight`` at 3.0 and 3.5 l0), Sod's problem at 50/100/200/400 particles along the tube
+to t = 0.2: L1 errors of rho, u and P against the exact solution, the largest transverse speed
+at the end (over u* = 0.927), the fitted order of L1(rho) over 100-400, steps and wall time
+(compile included). Then the hard Riemann problems at 50 particles with the Wendland weight at
+3.0 l0: whether they finish, their smallest density and pressure, the energy change where the
+tube is closed and the blast waves' shock errors over their travel.
+
+Writes ``experiments/gas_kernels.json`` and ``gas_kernels.png``. About fifteen minutes on a
+2-core CPU (float64)::
+
+    python experiments/gas_kernels.py [--plot-only]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+import mpsas_jax as m  # noqa: E402
+from mpsas_jax import effects as fx  # noqa: E402
+from mpsas_jax import riemann  # noqa: E402
+from mpsas_jax.kernel import MPSWeight, WendlandWeight  # noqa: E402
+from mpsas_jax.validation import shock_tube_errors  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+from blasts import machine  # noqa: E402  (the same record of the machine)
+
+KERNELS = {
+    "MPS 3.5 l0 (default)": (MPSWeight(), 3.5),
+    "Wendland 3.0 l0": (WendlandWeight(), 3.0),
+    "Wendland 3.5 l0": (WendlandWeight(), 3.5),
+}
+U_STAR = 0.92745
+
+
+def with_kernel(scene, kernel, radius):
+    effects = tuple(
+        dataclasses.replace(e, kernel=kernel, radius=radius) if isinstance(e, fx.IdealGas) else e
+        for e in scene.config.effects
+    )
+    return scene.replace(config=scene.config.replace(effects=effects))
+
+
+def total_energy(state):
+    f = np.asarray(state.kind) == m.FLUID
+    v, e = np.asarray(state.velocity)[f], np.asarray(state.energy)[f]
+    return float(np.sum(np.asarray(state.mass)[f] * (0.5 * np.sum(v * v, -1) + e)))
+
+
+def sod(kernel, radius, resolution):
+    scene = with_kernel(m.scenes.shock_tube(resolution=resolution), kernel, radius)
+    t0 = time.perf_counter()
+    r = m.simulate(scene, 0.2, progress=False)
+    wall = time.perf_counter() - t0
+    err = shock_tube_errors(r.state, scene)
+    fluid = np.asarray(r.state.kind) == m.FLUID
+    return dict(
+        resolution=resolution,
+        l1_density=err["l1_density"],
+        l1_velocity=err["l1_velocity"],
+        l1_pressure=err["l1_pressure"],
+        transverse=float(np.abs(np.asarray(r.state.velocity)[fluid, 1]).max() / U_STAR),
+        steps=int(r.stats["steps"]),
+        wall_s=wall,
+    )
+
+
+def hard(name, kernel, radius):
+    prob = riemann.standard_problems()[name][0]
+    scene = with_kernel(m.scenes.shock_tube_for(prob, 50), kernel, radius)
+    try:
+        r = m.simulate(scene, prob.t_end, progress=False)
+    except m.SimulationError as exc:
+        return dict(name=name, finished=False, error=str(exc).splitlines()[0])
+    st = r.state
+    f = np.asarray(st.kind) == m.FLUID
+    out = dict(
+        name=name,
+        finished=True,
+        min_density=float(np.asarray(st.density)[f].min()),
+        min_pressure=float(np.asarray(st.pressure)[f].min()),
+        energy_change=total_energy(st) / total_energy(scene.state) - 1.0,
+    )
+    err = shock_tube_errors(st, scene)
+    for side in ("right_shock", "left_shock"):
+        if f"{side}_error" in err and name.startswith(
+            "toro3" if side == "right_shock" else "toro4"
+        ):
+            travel = abs(err["exact_waves"][side] - prob.x0)
+            out["shock_error_over_travel"] = err[f"{side}_error"] / travel
+    return out
+
+
+def plot(out):
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
+    for label, rows in out["sod"].items():
+        n = [r["resolution"] for r in rows]
+        ax[0].loglog(n, [r["l1_density"] for r in rows], "o-", label=label)
+        ax[1].loglog(n, [r["l1_pressure"] for r in rows], "o-", label=label)
+        ax[2].semilogy(n, [max(r["transverse"], 1e-16) for r in rows], "o-", label=label)
+    ax[0].plot([200, 400], [6e-3, 4e-3], "k*", ms=9, label="targets")
+    ax[0].set(xlabel="particles along the tube", ylabel="L1(ρ)", title="Sod, t = 0.2")
+    ax[1].set(xlabel="particles along the tube", ylabel="L1(P)")
+    ax[2].axhline(0.01, color="k", lw=0.7, ls=":")
+    ax[2].set(xlabel="particles along the tube", ylabel="max |v_y| / u*", title="transverse speed")
+    ax[0].legend(fontsize=7)
+    fig.suptitle(f"{out['machine']} — float64", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(HERE / "gas_kernels.png", dpi=110)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--plot-only", action="store_true")
+    args = ap.parse_args()
+    path = HERE / "gas_kernels.json"
+    if args.plot_only:
+        plot(json.loads(path.read_text()))
+        return
+    out = dict(machine=machine(), sod={})
+    for label, (kernel, radius) in KERNELS.items():
+        out["sod"][label] = [sod(kernel, radius, n) for n in (50, 100, 200, 400)]
+        rows = out["sod"][label]
+        order = np.log(rows[1]["l1_density"] / rows[3]["l1_density"]) / np.log(4.0)
+        out.setdefault("order_100_400", {})[label] = float(order)
+        print(label, [round(r["l1_density"], 5) for r in rows], f"order {order:.2f}", flush=True)
+    names = ("toro3_blast_left", "toro4_blast_right", "einfeldt_123", "toro5_shock_collision")
+    out["hard_wendland_3.0"] = [hard(n, WendlandWeight(), 3.0) for n in names + ("leblanc",)]
+    print(out["hard_wendland_3.0"], flush=True)
+    path.write_text(json.dumps(out, indent=1))
+    plot(out)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
