@@ -6,12 +6,16 @@ to t = 0.2: L1 errors of rho, u and P against the exact solution, the largest tr
 at the end (over u* = 0.927), the fitted order of L1(rho) over 100-400, steps and wall time
 (compile included). Then the hard Riemann problems at 50 particles with the Wendland weight at
 3.0 l0: whether they finish, their smallest density and pressure, the energy change where the
-tube is closed and the blast waves' shock errors over their travel.
+tube is closed and the blast waves' shock errors over their travel. Last, Sod's contact (the
+largest pressure error within 3 spacings of it) at 100 and 200 with each kernel, and LeBlanc's
+pre-heating (how far beyond the exact shock the gas has e > 1.01 e_R) at 50 and 100.
 
 Writes ``experiments/gas_kernels.json`` and ``gas_kernels.png``. About fifteen minutes on a
 2-core CPU (float64)::
 
-    python experiments/gas_kernels.py [--plot-only]
+    python experiments/gas_kernels.py [--plot-only] [--contacts]
+
+``--contacts`` reruns only the contact and pre-heating part and merges it into the JSON.
 """
 
 from __future__ import annotations
@@ -37,7 +41,11 @@ import mpsas_jax as m  # noqa: E402
 from mpsas_jax import effects as fx  # noqa: E402
 from mpsas_jax import riemann  # noqa: E402
 from mpsas_jax.kernel import MPSWeight, WendlandWeight  # noqa: E402
-from mpsas_jax.validation import shock_tube_errors  # noqa: E402
+from mpsas_jax.validation import (  # noqa: E402
+    contact_pressure_error,
+    preheating_extent,
+    shock_tube_errors,
+)
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
@@ -109,6 +117,28 @@ def hard(name, kernel, radius):
     return out
 
 
+def contacts_and_preheating():
+    """Sod's contact (the largest pressure error within 3 spacings of it) with each kernel at
+    100 and 200, and LeBlanc's pre-heating (how far beyond the exact shock e > 1.01 e_R) with
+    the MPS weight at 50 and 100 (the Wendland run does not finish)."""
+    out = dict(sod_contact={}, leblanc_preheating={})
+    for label, (kernel, radius) in KERNELS.items():
+        for n in (100, 200):
+            scene = with_kernel(m.scenes.shock_tube(resolution=n), kernel, radius)
+            st = m.simulate(scene, 0.2, progress=False).state
+            out["sod_contact"][f"{label}, {n}"] = contact_pressure_error(st, scene)
+    prob = riemann.standard_problems()["leblanc"][0]
+    for n in (50, 100):
+        scene = m.scenes.shock_tube_for(prob, n)
+        st = m.simulate(scene, prob.t_end, progress=False).state
+        extent = preheating_extent(st, scene)
+        travel = riemann.wave_positions(prob, prob.t_end)["right_shock"] - prob.x0
+        out["leblanc_preheating"][f"MPS 3.5 l0 (default), {n}"] = dict(
+            extent=extent, over_travel=extent / travel
+        )
+    return out
+
+
 def plot(out):
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
     for label, rows in out["sod"].items():
@@ -130,10 +160,19 @@ def plot(out):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--plot-only", action="store_true")
+    ap.add_argument(
+        "--contacts", action="store_true", help="rerun only the contact and pre-heating part"
+    )
     args = ap.parse_args()
     path = HERE / "gas_kernels.json"
     if args.plot_only:
         plot(json.loads(path.read_text()))
+        return
+    if args.contacts:
+        out = json.loads(path.read_text())
+        out["contacts_and_preheating"] = contacts_and_preheating()
+        print(out["contacts_and_preheating"], flush=True)
+        path.write_text(json.dumps(out, indent=1))
         return
     out = dict(machine=machine(), sod={})
     for label, (kernel, radius) in KERNELS.items():
@@ -145,6 +184,7 @@ def main():
     names = ("toro3_blast_left", "toro4_blast_right", "einfeldt_123", "toro5_shock_collision")
     out["hard_wendland_3.0"] = [hard(n, WendlandWeight(), 3.0) for n in names + ("leblanc",)]
     print(out["hard_wendland_3.0"], flush=True)
+    out["contacts_and_preheating"] = contacts_and_preheating()
     path.write_text(json.dumps(out, indent=1))
     plot(out)
 

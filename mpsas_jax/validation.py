@@ -1,7 +1,8 @@
 """Validation measures against exact solutions and experiments (``docs/validation.md``).
 
 * shock tubes: L1 errors of density, velocity and pressure against the exact Riemann solution,
-  shock and contact positions, overshoot behind the shock;
+  shock and contact positions, overshoot behind the shock, the pressure blip at the contact and
+  the pre-heating ahead of the shock;
 * dam break: surge front ``Z(t)`` and its mean relative deviation from Martin & Moyce (1952);
 * hydrostatic tank: bottom pressure against ``rho g H``;
 * liquid noise: the pressure noise (each particle's pressure against its neighbours' mean), the
@@ -23,6 +24,8 @@ from .state import FLUID
 __all__ = [
     "martin_moyce",
     "shock_tube_errors",
+    "contact_pressure_error",
+    "preheating_extent",
     "dam_break_front",
     "front_deviation",
     "bottom_pressure",
@@ -104,6 +107,41 @@ def shock_tube_errors(state, scene, t=None) -> dict:
                     out[f"{side}_measured"] = float(x_meas)
                     out[f"{side}_error"] = float(x_meas - xs)
     return out
+
+
+def _tube_fluid(state, scene):
+    """Positions, specific energies and pressures of the gas inside the tube's range."""
+    x = np.asarray(state.position)[:, 0]
+    lo, hi = scene.reference.x_range
+    fluid = (np.asarray(state.kind) == FLUID) & (x >= lo) & (x <= hi)
+    return x[fluid], np.asarray(state.energy)[fluid], np.asarray(state.pressure)[fluid]
+
+
+def contact_pressure_error(state, scene, spacings: float = 3.0) -> float:
+    """``max |P - p*| / p*`` over the gas within ``spacings`` lattice spacings (``dx`` along
+    the tube) of the exact contact: the pressure blip a contact leaves in a particle method
+    (``p*`` is continuous there)."""
+    prob = scene.reference
+    t = float(np.asarray(state.time))
+    x, _, p = _tube_fluid(state, scene)
+    dx = (prob.x_range[1] - prob.x_range[0]) / scene.options["resolution"]
+    near = np.abs(x - wave_positions(prob, t)["contact"]) <= spacings * dx
+    p_star = prob.star()[0]
+    return float(np.max(np.abs(p[near] - p_star)) / p_star) if near.any() else float("nan")
+
+
+def preheating_extent(state, scene, level: float = 1.01) -> float:
+    """How far beyond the exact right-moving shock the gas is heated: the largest
+    ``x - x_shock`` where ``e > level e_R`` (0 if nowhere), ``e_R`` the undisturbed right
+    state's specific energy."""
+    prob = scene.reference
+    t = float(np.asarray(state.time))
+    x, e, _ = _tube_fluid(state, scene)
+    rho_r, _, p_r = prob.right
+    e_r = p_r / ((prob.gamma - 1.0) * rho_r)
+    x_shock = wave_positions(prob, t)["right_shock"]
+    ahead = (x > x_shock) & (e > level * e_r)
+    return float(np.max(x[ahead] - x_shock)) if ahead.any() else 0.0
 
 
 def dam_break_front(state_or_frame, scene, min_neighbours: int = 0) -> float:

@@ -126,3 +126,32 @@ def test_hard_case_stays_stable(name):
         travel = abs(err["exact_waves"][side] - prob.x0)
         print(f"{name}: shock error {err[f'{side}_error'] / travel:+.4f} of its travel")
         assert abs(err[f"{side}_error"]) <= 0.008 * travel
+
+
+def test_contact_and_preheating_measures_find_what_was_put_there():
+    """``contact_pressure_error`` and ``preheating_extent`` on Sod's exact solution sampled at
+    the lattice (0 and 0), then with one particle's pressure raised 10% next to the contact
+    and one particle heated 0.05 beyond the shock."""
+    from mpsas_jax.validation import contact_pressure_error, preheating_extent
+
+    scene = m.scenes.shock_tube()
+    prob, st = scene.reference, scene.state
+    x = np.asarray(st.position)[:, 0]
+    waves = riemann.wave_positions(prob, 0.2)
+    # move the particles so that one sits 0.05 beyond the exact shock
+    k = int(np.argmin(np.abs(x - waves["right_shock"] - 0.05)))
+    x = x + (waves["right_shock"] + 0.05 - x[k]) * (np.abs(x - x[k]) < 1e-12)
+    rho, _, p = riemann.sample(prob, x, 0.2)
+    e = p / ((prob.gamma - 1) * rho)
+    pos = np.asarray(st.position).copy()
+    pos[:, 0] = x
+    exact = st.replace(position=pos, pressure=p, energy=e, time=np.asarray(0.2))
+    assert contact_pressure_error(exact, scene) == pytest.approx(0.0, abs=1e-12)
+    assert preheating_extent(exact, scene) == 0.0
+    c = int(np.argmin(np.abs(x - waves["contact"])))
+    p2, e2 = p.copy(), e.copy()
+    p2[c] *= 1.1
+    e2[k] *= 1.5
+    bad = exact.replace(pressure=p2, energy=e2)
+    assert contact_pressure_error(bad, scene) == pytest.approx(0.1, rel=1e-9)
+    assert preheating_extent(bad, scene) == pytest.approx(0.05, rel=1e-9)
