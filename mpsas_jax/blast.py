@@ -77,6 +77,11 @@ def sedov_xi0(gamma: float = 1.4, dim: int = 2) -> float:
     y = integrand * xi
     ds = np.log(xi[0] / xi[1])
     integral = float(ds / 3.0 * (y[0] + y[-1] + 4.0 * y[1:-1:2].sum() + 2.0 * y[2:-1:2].sum()))
+    if not (np.isfinite(integral) and integral > 0):
+        raise ValueError(
+            f"no similarity solution for gamma = {gamma} in {dim}D (the energy integral is "
+            f"{integral:.3g}); gamma in [1.1, 3] is supported"
+        )
     sigma = {1: 2.0, 2: 2.0 * np.pi, 3: 4.0 * np.pi}[int(dim)]
     delta = 2.0 / (dim + 2)
     return float((delta**2 * sigma * integral) ** (-1.0 / (dim + 2)))
@@ -127,6 +132,7 @@ class SedovProblem:
         xi, f, g, h = sedov_profiles(self.gamma, self.dim)
         x = r / big_r
         inside = x <= 1.0
+        g = np.maximum(g, 0.0)  # the integration leaves round-off of either sign near 0
         rho = np.where(inside, self.density * np.interp(x, xi, g, left=0.0), self.density)
         vel = np.where(inside, speed * np.interp(x, xi, f, left=0.0), 0.0)
         p_in = self.density * speed**2 * np.interp(x, xi, h, left=h[0])

@@ -95,10 +95,10 @@ def _blast_errors(scene, result) -> dict:
 
     from . import blast
 
-    last, first = result.frames[-1], result.frames[0]
+    last = result.frames[-1]
     exact = float(scene.reference.shock_radius(last.time))
     sectors = blast.shock_radius(last, scene, sectors=8)
-    e0 = blast.total_energy(first, scene)
+    e0 = blast.total_energy(scene.state, scene)  # the scene's start, also after a resume
     return {
         "shock_radius": blast.shock_radius(last, scene),
         "shock_radius_exact": exact,
@@ -172,6 +172,9 @@ def _run(args) -> int:
         jax.config.update("jax_enable_x64", True)
     scene = scenes.get(args.scene)
     builder, pvals = _parse_sets(args.set, scene)
+    if args.t_end is not None and "t_end" in scene.options:
+        # a builder that takes the end time checks it (a blast's shock must stay in its box)
+        builder = {**builder, "t_end": args.t_end}
     try:
         if builder:
             scene = scenes.get(args.scene, **{**scene.options, **builder})

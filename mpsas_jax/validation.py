@@ -139,7 +139,10 @@ def preheating_extent(state, scene, level: float = 1.01) -> float:
     x, e, _ = _tube_fluid(state, scene)
     rho_r, _, p_r = prob.right
     e_r = p_r / ((prob.gamma - 1.0) * rho_r)
-    x_shock = wave_positions(prob, t)["right_shock"]
+    waves = wave_positions(prob, t)
+    if "right_shock" not in waves:
+        raise ValueError(f"{prob.name!r} has no right-moving shock (its waves: {sorted(waves)})")
+    x_shock = waves["right_shock"]
     ahead = (x > x_shock) & (e > level * e_r)
     return float(np.max(x[ahead] - x_shock)) if ahead.any() else 0.0
 

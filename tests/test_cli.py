@@ -240,8 +240,12 @@ def test_blast_scenes_run_from_the_command_line(tmp_path):
     out = tmp_path / "sedov"
     args = ["run", "sedov", "--set", "resolution=16", "--t-end", "0.02", "--out", str(out)]
     assert main(args) == 0
+    # --t-end goes through the builder, which refuses a shock that would leave the box
+    assert main(["run", "sedov", "--t-end", "0.5", "--out", str(out)]) == 2
     err = json.loads((out / "summary.json").read_text())["errors"]
-    assert err["shock_radius"] > 0 and err["shock_radius_exact"] > 0
+    exact = float(m.blast.SedovProblem().shock_radius(0.02))
+    assert err["shock_radius_exact"] == pytest.approx(exact, rel=1e-12)
+    assert err["shock_radius"] / exact - 1 == pytest.approx(err["shock_radius_relative_error"])
     assert abs(err["energy_drift"]) < 1e-12
     assert err["min_density"] > 0 and err["min_pressure"] > 0
     for name in ("profiles.png", "snapshots.png"):

@@ -58,8 +58,9 @@ def test_wendland_weight_is_r_times_the_c2_kernel_slope():
     assert float(WendlandWeight()(jnp.array(0.0), re)) == 0.0
     assert float(WendlandWeight()(jnp.array(re**2), re)) == 0.0
     assert np.isfinite(float(jax.grad(lambda x: WendlandWeight()(x, re))(0.0)))
-    pts = np.stack(np.meshgrid(np.arange(-4, 5), np.arange(-4, 5)), -1).reshape(-1, 2)
+    pts = np.stack(np.meshgrid(np.arange(-10, 11), np.arange(-10, 11)), -1).reshape(-1, 2)
     r2 = (pts**2).sum(-1).astype(float)
-    expected = float(np.sum(WendlandWeight()(jnp.asarray(r2), re)))
-    assert WendlandWeight().lattice_sum(2, re) == pytest.approx(expected, rel=1e-12)
+    for radius in (re, 4.5):
+        expected = float(np.sum(WendlandWeight()(jnp.asarray(r2), radius)))
+        assert WendlandWeight().lattice_sum(2, radius) == pytest.approx(expected, rel=1e-12)
     assert MPSWeight().lattice_sum(2, 2.1) == lattice_constants(2, 2.1)[0]

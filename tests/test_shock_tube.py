@@ -151,7 +151,7 @@ def test_contact_and_preheating_measures_find_what_was_put_there():
     c = int(np.argmin(np.abs(x - waves["contact"])))
     p2, e2 = p.copy(), e.copy()
     p2[c] *= 1.1
-    e2[k] *= 1.5
+    e2[k] *= 1.1  # above 1.01 e_R (2.0) and below 1.01 e_L (2.525): measured against e_R
     bad = exact.replace(pressure=p2, energy=e2)
     assert contact_pressure_error(bad, scene) == pytest.approx(0.1, rel=1e-9)
     assert preheating_extent(bad, scene) == pytest.approx(0.05, rel=1e-9)

@@ -139,13 +139,13 @@ def noh(
 
     Args:
       gamma: ratio of specific heats (> 1; default 5/3).
-      resolution: lattice spacings per unit length (>= 8).
+      resolution: lattice spacings per unit length (>= 10).
       radius: the disc's radius (> 0).
       pressure: the cold gas's pressure (> 0, small).
-      t_end: end time, in ``(0, radius)``.
+      t_end: end time (> 0), with ``(gamma + 1) t_end/2`` at least 2 spacings inside the disc.
       kernel: the gas's kernel, ``"mps"`` (default) or ``"wendland"``.
     """
-    _check_resolution(resolution, 8)
+    _check_resolution(resolution, 10)
     if not (np.isfinite(radius) and radius > 0):
         raise ValueError(f"radius must be > 0, got {radius!r}")
     if not (np.isfinite(pressure) and pressure > 0):
@@ -153,9 +153,14 @@ def noh(
     if not (np.isfinite(gamma) and gamma > 1):
         raise ValueError(f"gamma must be > 1, got {gamma!r}")
     prob = NohProblem(gamma=float(gamma), pressure=float(pressure), t_end=float(t_end))
-    if not 0 < t_end < radius:
-        raise ValueError(f"t_end must lie in (0, radius = {radius}), got {t_end!r}")
     dx = 1.0 / resolution
+    reach = 0.5 * (gamma + 1.0) * t_end + 2.0 * dx  # the gas the shock meets by t_end, a margin
+    if not (t_end > 0 and reach <= radius):
+        raise ValueError(
+            f"t_end must be > 0 with (gamma + 1) t_end/2 + 2 spacings <= radius, got t_end = "
+            f"{t_end!r} (that needs radius >= {reach:.3g}): the gas the shock meets by t_end "
+            "must start inside the disc; pass a larger radius or a smaller t_end"
+        )
     cols = 2 * int(np.ceil(radius / dx)) + 3
     rows = 2 * int(np.ceil(radius / (dx * np.sqrt(3.0) / 2.0))) + 4
     pts, _, _ = _centred_lattice(cols, rows, dx)
