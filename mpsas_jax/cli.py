@@ -99,10 +99,11 @@ def _blast_errors(scene, result) -> dict:
     exact = float(scene.reference.shock_radius(last.time))
     sectors = blast.shock_radius(last, scene, sectors=8)
     e0 = blast.total_energy(scene.state, scene)  # the scene's start, also after a resume
+    radius = blast.shock_radius(last, scene)
     return {
-        "shock_radius": blast.shock_radius(last, scene),
+        "shock_radius": radius,
         "shock_radius_exact": exact,
-        "shock_radius_relative_error": blast.shock_radius(last, scene) / exact - 1.0,
+        "shock_radius_relative_error": radius / exact - 1.0,
         "sector_radius_relative_std": float(np.std(sectors) / np.mean(sectors)),
         "energy_drift": blast.total_energy(last, scene) / e0 - 1.0,
         "min_density": float(np.min(last.density)),

@@ -54,11 +54,8 @@ def shock_tube_errors(state, scene, t=None) -> dict:
     """L1 errors (mean over fluid particles) and wave diagnostics of a shock-tube state."""
     prob = scene.reference
     t = float(np.asarray(state.time)) if t is None else float(t)
-    x_all = np.asarray(state.position)[:, 0]
-    lo, hi = prob.x_range
-    # inflow gas still upstream of the tube is not part of the problem's domain
-    fluid = (np.asarray(state.kind) == FLUID) & (x_all >= lo) & (x_all <= hi)
-    x = x_all[fluid]
+    fluid = _tube_mask(state, scene)
+    x = np.asarray(state.position)[fluid, 0]
     rho = np.asarray(state.density)[fluid]
     u = np.asarray(state.velocity)[fluid, 0]
     p = np.asarray(state.pressure)[fluid]
@@ -109,12 +106,19 @@ def shock_tube_errors(state, scene, t=None) -> dict:
     return out
 
 
-def _tube_fluid(state, scene):
-    """Positions, specific energies and pressures of the gas inside the tube's range."""
+def _tube_mask(state, scene):
+    """The gas inside the tube's range (inflow gas still upstream of it is not part of the
+    problem's domain)."""
     x = np.asarray(state.position)[:, 0]
     lo, hi = scene.reference.x_range
-    fluid = (np.asarray(state.kind) == FLUID) & (x >= lo) & (x <= hi)
-    return x[fluid], np.asarray(state.energy)[fluid], np.asarray(state.pressure)[fluid]
+    return (np.asarray(state.kind) == FLUID) & (x >= lo) & (x <= hi)
+
+
+def _tube_fluid(state, scene):
+    """Positions, specific energies and pressures of the gas inside the tube's range."""
+    fluid = _tube_mask(state, scene)
+    x = np.asarray(state.position)[fluid, 0]
+    return x, np.asarray(state.energy)[fluid], np.asarray(state.pressure)[fluid]
 
 
 def contact_pressure_error(state, scene, spacings: float = 3.0) -> float:
