@@ -1,17 +1,20 @@
 """What accuracy costs in time: error against wall time for Sod and the dam break.
 
-    python experiments/accuracy_vs_time.py     # about 15 minutes on 2 cores
+    python experiments/accuracy_vs_time.py     # about 25 minutes on 2 cores
 
 For each run it records the error (Sod: L1 density error against the exact solution at
 t = 0.2; dam break: mean relative deviation of the front from Martin & Moyce (1952) up to
 T = t sqrt(2g/a) = 3.2, with both front measures of :mod:`mpsas_jax.validation`), the wall time
 with the compile time kept apart, the particle count, steps, CG iterations per step and the
 peak resident memory. Each run is its own subprocess, so its peak memory and compile time are
-its own. The sweep is one factor at a time around the defaults (resolution at 4 levels, the
-CFL number at 3, the CG tolerance at 3, the artificial viscosity at the defaults (tuned by
-``tune_artificial_viscosity.py``) and at the untuned constants they started from (Monaghan's
-alpha = 1, beta = 2, switch 0.1, 0.2: ``av="monaghan"``), and float32), plus a few cheap
-combinations, so that the Pareto front of error against time is populated.
+its own. The sweep is one factor at a time around the defaults (resolution at 5 levels for
+Sod and 4 for the dam break, the CFL number at 3, the CG tolerance at 3, the artificial
+viscosity at the defaults (tuned by ``tune_artificial_viscosity.py``) and at the untuned
+constants they started from (Monaghan's alpha = 1, beta = 2, switch 0.1, 0.2:
+``av="monaghan"``), and float32), plus Sod with the Wendland weight (``kernel="wendland"``,
+50-400), with it and no artificial conductivity (100-400) and with it and the initial jump
+smoothed over one spacing (``smoothing=1``, 100-400), and a few cheap combinations, so that
+the Pareto front of error against time is populated.
 
 Writes ``accuracy_vs_time.json`` and ``accuracy_vs_time.png`` (Pareto plot) next to itself.
 """
@@ -31,7 +34,10 @@ HERE = Path(__file__).resolve().parent
 T_FRONT = 3.2  # dimensionless end time of the dam-break front comparison
 
 SOD = [
-    *(dict(resolution=r) for r in (25, 50, 100, 200)),
+    *(dict(resolution=r) for r in (25, 50, 100, 200, 400)),
+    *(dict(resolution=r, kernel="wendland") for r in (50, 100, 200, 400)),
+    *(dict(resolution=r, kernel="wendland", conductivity=0.0) for r in (100, 200, 400)),
+    *(dict(resolution=r, kernel="wendland", smoothing=1.0) for r in (100, 200, 400)),
     dict(resolution=100, cfl=0.1),
     dict(resolution=100, cfl=0.4),
     dict(resolution=100, cg_tol=1e-4),
@@ -65,7 +71,11 @@ def run_one(scene_name, spec):
 
     dtype = np.dtype(spec.get("dtype", "float64"))
     if scene_name == "sod":
-        scene = m.scenes.shock_tube(resolution=spec["resolution"])
+        scene = m.scenes.shock_tube(
+            resolution=spec["resolution"],
+            kernel=spec.get("kernel", "mps"),
+            smoothing=spec.get("smoothing", 0.0),
+        )
         t_end = 0.2
     else:
         scene = m.scenes.dam_break(resolution=spec["resolution"])
@@ -78,6 +88,8 @@ def run_one(scene_name, spec):
     if spec.get("av") == "monaghan":
         # the untuned constants the defaults were tuned from (tune_artificial_viscosity.py)
         params = params.replace(av_alpha=1.0, av_beta=2.0, av_alpha_min=0.1, av_decay=0.2)
+    if "conductivity" in spec:
+        params = params.replace(av_conductivity=spec["conductivity"])
     save_every = None if scene_name == "sod" else t_end / 40
     res = m.simulate(scene, t_end, params=params, dtype=dtype, save_every=save_every)
     st = res.stats
@@ -112,7 +124,7 @@ def run_one(scene_name, spec):
 
 def label(spec):
     parts = [f"res {spec['resolution']}"]
-    for k in ("cfl", "cg_tol", "av", "dtype"):
+    for k in ("kernel", "smoothing", "conductivity", "cfl", "cg_tol", "av", "dtype"):
         if k in spec:
             parts.append(f"{k} {spec[k]}")
     return ", ".join(parts)
@@ -140,11 +152,21 @@ def plot(data, path):
         "sod": "Sod, t = 0.2: L1 density error",
         "dam_break": f"dam break to T = {T_FRONT}: front deviation from Martin & Moyce",
     }
-    markers = {"resolution": "o", "cfl": "s", "cg_tol": "^", "av": "D", "dtype": "v"}
+    markers = {
+        "resolution": "o",
+        "cfl": "s",
+        "cg_tol": "^",
+        "av": "D",
+        "dtype": "v",
+        "kernel": "P",
+        "conductivity": "X",
+        "smoothing": "*",
+    }
     for ax, name in zip(axes, ("sod", "dam_break"), strict=True):
         rows = [r for r in data["runs"][name] if "error" in r]
         for r in rows:
-            kind = next((k for k in ("cfl", "cg_tol", "av", "dtype") if k in r["spec"]), None)
+            kinds = ("smoothing", "conductivity", "kernel", "cfl", "cg_tol", "av", "dtype")
+            kind = next((k for k in kinds if k in r["spec"]), None)
             ax.scatter(
                 r["wall_s"],
                 r["error"],

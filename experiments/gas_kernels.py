@@ -8,14 +8,19 @@ at the end (over u* = 0.927), the fitted order of L1(rho) over 100-400, steps an
 3.0 l0: whether they finish, their smallest density and pressure, the energy change where the
 tube is closed and the blast waves' shock errors over their travel. Last, Sod's contact (the
 largest pressure error within 3 spacings of it) at 100 and 200 with each kernel, and LeBlanc's
-pre-heating (how far beyond the exact shock the gas has e > 1.01 e_R) at 50 and 100.
+pre-heating (how far beyond the exact shock the gas has e > 1.01 e_R) at 50 and 100. And the
+artificial conductivity's part (``--conductivity``): Sod at 100/200/400 (L1, transverse speed,
+contact) and Toro 1, 3, 4 and 5 at 50/100 (L1), with the MPS weight, the Wendland weight, and
+the Wendland weight without conductivity (``av_conductivity = 0``). Last (``--smoothing``),
+Sod at 100/200/400 with the initial jump smoothed over 1 and 2 spacings
+(``shock_tube(smoothing=...)``): L1, transverse speed and the contact's pressure error.
 
-Writes ``experiments/gas_kernels.json`` and ``gas_kernels.png``. About fifteen minutes on a
+Writes ``experiments/gas_kernels.json`` and ``gas_kernels.png``. About 40 minutes in all on a
 2-core CPU (float64)::
 
-    python experiments/gas_kernels.py [--plot-only] [--contacts]
+    python experiments/gas_kernels.py [--plot-only] [--contacts] [--conductivity] [--smoothing]
 
-``--contacts`` reruns only the contact and pre-heating part and merges it into the JSON.
+``--contacts``, ``--conductivity`` and ``--smoothing`` rerun only that part and merge it into the JSON.
 """
 
 from __future__ import annotations
@@ -139,19 +144,101 @@ def contacts_and_preheating():
     return out
 
 
+CONDUCTIVITY = {
+    "MPS 3.5 l0 (default)": (MPSWeight(), 3.5, 1.0),
+    "Wendland 3.0 l0": (WendlandWeight(), 3.0, 1.0),
+    "Wendland 3.0 l0, no conductivity": (WendlandWeight(), 3.0, 0.0),
+}
+TUBES = ("toro1_modified_sod", "toro3_blast_left", "toro4_blast_right", "toro5_shock_collision")
+
+
+SMOOTHED = {
+    "MPS 3.5 l0 (default), smoothing 1": (MPSWeight(), 3.5, 1.0, 1.0),
+    "Wendland 3.0 l0, smoothing 1": (WendlandWeight(), 3.0, 1.0, 1.0),
+    "Wendland 3.0 l0, smoothing 2": (WendlandWeight(), 3.0, 1.0, 2.0),
+    "Wendland 3.0 l0, smoothing 1, no conductivity": (WendlandWeight(), 3.0, 0.0, 1.0),
+}
+
+
+def tube_errors(name, resolution, kernel, radius, conductivity, smoothing=0.0):
+    """L1 errors (and for Sod the transverse speed and the contact's pressure error)."""
+    prob = riemann.standard_problems()[name][0]
+    scene = m.scenes.shock_tube_for(prob, resolution, smoothing=smoothing)
+    scene = with_kernel(scene, kernel, radius)
+    scene = scene.replace(params=scene.params.replace(av_conductivity=conductivity))
+    st = m.simulate(scene, prob.t_end, progress=False).state
+    err = shock_tube_errors(st, scene)
+    row = dict(resolution=resolution)
+    row.update({k: err[k] for k in ("l1_density", "l1_velocity", "l1_pressure")})
+    if name == "sod":
+        fluid = np.asarray(st.kind) == m.FLUID
+        row["transverse"] = float(np.abs(np.asarray(st.velocity)[fluid, 1]).max() / U_STAR)
+        row["contact"] = contact_pressure_error(st, scene)
+    return row
+
+
+def conductivity():
+    """Sod at 100/200/400 and Toro 1, 3, 4, 5 at 50/100 with each of ``CONDUCTIVITY``."""
+    out = {}
+    for label, (kernel, radius, alpha_u) in CONDUCTIVITY.items():
+        res = {"sod": [tube_errors("sod", n, kernel, radius, alpha_u) for n in (100, 200, 400)]}
+        for name in TUBES:
+            res[name] = [tube_errors(name, n, kernel, radius, alpha_u) for n in (50, 100)]
+        rows = res["sod"]
+        res["sod_order_100_400"] = float(
+            np.log(rows[0]["l1_density"] / rows[2]["l1_density"]) / np.log(4.0)
+        )
+        out[label] = res
+        print(label, res, flush=True)
+    return out
+
+
+def smoothed():
+    """Sod at 100/200/400 from a smoothed initial jump, with each of ``SMOOTHED``."""
+    out = {}
+    for label, (kernel, radius, alpha_u, width) in SMOOTHED.items():
+        rows = [tube_errors("sod", n, kernel, radius, alpha_u, width) for n in (100, 200, 400)]
+        order = np.log(rows[0]["l1_density"] / rows[2]["l1_density"]) / np.log(4.0)
+        out[label] = dict(sod=rows, sod_order_100_400=float(order))
+        print(label, out[label], flush=True)
+    return out
+
+
 def plot(out):
-    fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
+    fig, ax = plt.subplots(1, 4, figsize=(20, 4.2))
     for label, rows in out["sod"].items():
         n = [r["resolution"] for r in rows]
         ax[0].loglog(n, [r["l1_density"] for r in rows], "o-", label=label)
         ax[1].loglog(n, [r["l1_pressure"] for r in rows], "o-", label=label)
         ax[2].semilogy(n, [max(r["transverse"], 1e-16) for r in rows], "o-", label=label)
+    for label, res in out.get("smoothed", {}).items():
+        rows = res["sod"]
+        n = [r["resolution"] for r in rows]
+        ax[0].loglog(n, [r["l1_density"] for r in rows], "s--", label=label)
+        ax[1].loglog(n, [r["l1_pressure"] for r in rows], "s--", label=label)
+        ax[2].semilogy(n, [max(r["transverse"], 1e-16) for r in rows], "s--", label=label)
     ax[0].plot([200, 400], [6e-3, 4e-3], "k*", ms=9, label="targets")
     ax[0].set(xlabel="particles along the tube", ylabel="L1(ρ)", title="Sod, t = 0.2")
     ax[1].set(xlabel="particles along the tube", ylabel="L1(P)")
     ax[2].axhline(0.01, color="k", lw=0.7, ls=":")
     ax[2].set(xlabel="particles along the tube", ylabel="max |v_y| / u*", title="transverse speed")
     ax[0].legend(fontsize=7)
+    for i, (label, res) in enumerate(out.get("conductivity", {}).items()):
+        for name, style in (("sod", "-"), ("toro3_blast_left", "--")):
+            rows = res[name]
+            ax[3].loglog(
+                [r["resolution"] for r in rows],
+                [r["l1_density"] for r in rows],
+                "o" + style,
+                color=f"C{i}",
+                label=f"{name.split('_')[0]}, {label}",
+            )
+    ax[3].set(
+        xlabel="particles along the tube",
+        ylabel="L1(ρ)",
+        title="artificial conductivity: Sod (—) and Toro 3 (--)",
+    )
+    ax[3].legend(fontsize=6)
     fig.suptitle(f"{out['machine']} — float64", fontsize=9)
     fig.tight_layout()
     fig.savefig(HERE / "gas_kernels.png", dpi=110)
@@ -163,16 +250,23 @@ def main():
     ap.add_argument(
         "--contacts", action="store_true", help="rerun only the contact and pre-heating part"
     )
+    ap.add_argument("--conductivity", action="store_true", help="rerun only the conductivity part")
+    ap.add_argument("--smoothing", action="store_true", help="rerun only the smoothed starts")
     args = ap.parse_args()
     path = HERE / "gas_kernels.json"
     if args.plot_only:
         plot(json.loads(path.read_text()))
         return
-    if args.contacts:
+    if args.contacts or args.conductivity or args.smoothing:
         out = json.loads(path.read_text())
-        out["contacts_and_preheating"] = contacts_and_preheating()
-        print(out["contacts_and_preheating"], flush=True)
+        if args.contacts:
+            out["contacts_and_preheating"] = contacts_and_preheating()
+        if args.conductivity:
+            out["conductivity"] = conductivity()
+        if args.smoothing:
+            out["smoothed"] = smoothed()
         path.write_text(json.dumps(out, indent=1))
+        plot(out)
         return
     out = dict(machine=machine(), sod={})
     for label, (kernel, radius) in KERNELS.items():
@@ -185,6 +279,8 @@ def main():
     out["hard_wendland_3.0"] = [hard(n, WendlandWeight(), 3.0) for n in names + ("leblanc",)]
     print(out["hard_wendland_3.0"], flush=True)
     out["contacts_and_preheating"] = contacts_and_preheating()
+    out["conductivity"] = conductivity()
+    out["smoothed"] = smoothed()
     path.write_text(json.dumps(out, indent=1))
     plot(out)
 

@@ -1,28 +1,37 @@
-"""Tune the artificial-viscosity parameters with optax (Adam) by differentiating whole Sod runs.
+"""Tune every artificial-viscosity and conductivity constant with optax (Adam) by
+differentiating whole Sod runs, and check the result on two held-out problems.
 
 The loss is the L1 density error of Sod at t = 0.2 against the exact Riemann solution, taken by
 ``jax.grad`` through ``mpsas_jax.simulate`` (the pure rollout; the CG pressure solves are
-differentiated through their adjoint). The parameters are the Monaghan coefficients ``alpha``,
-``beta`` and the Morris–Monaghan switch constants ``alpha_min`` and ``decay``, optimised in log
-space (they stay positive). Tuning runs at ``--tune-resolution`` particles along the tube (default
-50, for speed); the result is then checked with host runs at the default resolution (100) on Sod
-and on a held-out problem not used in tuning (Toro's test 1, the modified Sod with a sonic
-rarefaction), before and after. Tuning runs with adaptive steps, whose gradient is the
-derivative of the run (the step size is differentiated too); ``--fixed-steps`` tunes on fixed
-steps, as many as the adaptive run takes, as the package's defaults were tuned.
+differentiated through their adjoint). The parameters are every dissipation constant the gas
+scheme has: Monaghan's ``alpha`` (``av_alpha``, the switch's ``alpha_max``) and ``beta``, the
+switch's floor ``alpha_min`` and decay rate, and Price's conductivity ``alpha_u``
+(``av_conductivity``), optimised in log space (they stay positive). The start is the published,
+untuned set: Monaghan (1992) ``alpha = 1, beta = 2``, Morris & Monaghan (1997) ``alpha_min =
+0.1``, decay 0.2, Price (2008) ``alpha_u = 1``. ``--switch`` picks the switch the whole study
+uses (Morris & Monaghan, the package default, or Cullen & Dehnen 2010) and ``--kernel`` the
+gas's weight.
 
-Writes ``experiments/tune_artificial_viscosity.json`` and ``tune_artificial_viscosity.png``
-(loss curve, parameter paths, held-out profiles)::
+Tuning runs at ``--tune-resolution`` particles along the tube with adaptive steps, whose
+gradient is the derivative of the run (the step size is differentiated too); ``--fixed-steps``
+tunes on fixed steps, as many as the adaptive run takes. The best iterate is then checked with
+host runs at 100 and 200 particles on Sod and on two problems not used in tuning: Toro's test 1
+(the modified Sod, a sonic rarefaction) and Toro's test 3 (the left half of the blast wave: a
+strong shock and a contact with a density ratio of 10).
 
-    python experiments/tune_artificial_viscosity.py [--iterations 12] [--tune-resolution 50]
-        [--tag res50]   # writes tune_artificial_viscosity_res50.{json,png}
+Writes ``experiments/tune_artificial_viscosity[_TAG].json`` and ``.png`` (loss curve, parameter
+paths, the held-out blast's profile). About 15 minutes on a 2-core CPU (float64)::
+
+    python experiments/tune_artificial_viscosity.py [--iterations 15] [--tune-resolution 100]
+        [--switch cullen-dehnen] [--kernel wendland] [--tag cd]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
-import platform
+import sys
 import time
 from pathlib import Path
 
@@ -39,18 +48,39 @@ import numpy as np  # noqa: E402
 import optax  # noqa: E402
 
 import mpsas_jax as m  # noqa: E402
+from mpsas_jax import effects as fx  # noqa: E402
 from mpsas_jax.riemann import sample, standard_problems  # noqa: E402
+from mpsas_jax.scenes.gas import GAS_KERNELS  # noqa: E402
 from mpsas_jax.validation import shock_tube_errors  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
-TUNED = ("av_alpha", "av_beta", "av_alpha_min", "av_decay")
-# The starting point: Monaghan's (1992) alpha = 1, beta = 2 and Morris & Monaghan's (1997) switch
-# constants, the package defaults until this experiment's result (run from here) replaced them.
-START = {"av_alpha": 1.0, "av_beta": 2.0, "av_alpha_min": 0.1, "av_decay": 0.2}
+sys.path.insert(0, str(HERE))
+from blasts import machine  # noqa: E402  (the same record of the machine)
+
+TUNED = ("av_alpha", "av_beta", "av_alpha_min", "av_decay", "av_conductivity")
+# The published, untuned constants: Monaghan (1992), Morris & Monaghan (1997), Price (2008).
+START = {
+    "av_alpha": 1.0,
+    "av_beta": 2.0,
+    "av_alpha_min": 0.1,
+    "av_decay": 0.2,
+    "av_conductivity": 1.0,
+}
+SWITCHES = {"morris-monaghan": fx.MorrisMonaghan(), "cullen-dehnen": fx.CullenDehnen()}
+HELD_OUT = ("toro1_modified_sod", "toro3_blast_left")
+CHECK_RESOLUTIONS = (100, 200)
 
 
-def scene_for(name, resolution):
-    return m.scenes.shock_tube_for(name, resolution)
+def scene_for(name, resolution, switch, kernel):
+    """The standard shock tube with the study's switch."""
+    scene = m.scenes.shock_tube_for(name, resolution, kernel=kernel)
+    effects = tuple(
+        dataclasses.replace(e, switch=SWITCHES[switch])
+        if isinstance(e, fx.ArtificialViscosity)
+        else e
+        for e in scene.config.effects
+    )
+    return scene.replace(config=scene.config.replace(effects=effects))
 
 
 def l1_loss(scene):
@@ -74,45 +104,14 @@ def with_theta(params, theta):
     return params.replace(**{k: jnp.exp(theta[k]) for k in TUNED})
 
 
-def host_errors(name, resolution, params):
-    sc = scene_for(name, resolution)
-    r = m.simulate(sc, sc.t_end, params=params)
-    e = shock_tube_errors(r.state, sc)
-    return {k: e[k] for k in ("l1_density", "l1_velocity", "l1_pressure")}, r
-
-
-def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--iterations", type=int, default=12)
-    ap.add_argument("--tune-resolution", type=int, default=50)
-    ap.add_argument("--learning-rate", type=float, default=0.15)
-    ap.add_argument("--tag", default="", help="suffix of the output file names")
-    ap.add_argument(
-        "--fixed-steps",
-        action="store_true",
-        help="tune on fixed steps (as many as the adaptive run takes), as the package's "
-        "defaults were tuned; by default the runs are adaptive and the gradient is theirs",
-    )
-    args = ap.parse_args()
-    stem = "tune_artificial_viscosity" + (f"_{args.tag}" if args.tag else "")
-
-    sc = scene_for("sod", args.tune_resolution)
-    adaptive_steps = m.simulate(sc, sc.t_end).stats["steps"]
-    if args.fixed_steps:
-        # the package's defaults were tuned this way, when gradients were taken at frozen step
-        # sizes: the same scheme with fixed steps (as many as the adaptive run takes), checked
-        # with the default adaptive runs
-        dt = sc.t_end / adaptive_steps
-        sc = sc.replace(config=sc.config.replace(fixed_dt=True, dt_max=dt, force_cfl=0.0))
-    p0 = sc.params.replace(**START).astype(np.float64)
-    loss = l1_loss(sc)
-    value_and_grad = jax.value_and_grad(lambda th: loss(with_theta(p0, th)))
+def tune(scene, p0, iterations, learning_rate):
+    """Adam on the log-parameters; returns ``(best loss, best params, history)``."""
+    value_and_grad = jax.value_and_grad(lambda th: l1_loss(scene)(with_theta(p0, th)))
     theta = {k: jnp.log(jnp.asarray(getattr(p0, k))) for k in TUNED}
-    opt = optax.adam(args.learning_rate)
+    opt = optax.adam(learning_rate)
     state = opt.init(theta)
-    history = []
-    best = (np.inf, theta)
-    for it in range(args.iterations + 1):
+    history, best = [], (np.inf, theta)
+    for it in range(iterations + 1):
         t0 = time.perf_counter()
         val, g = value_and_grad(theta)
         seconds = time.perf_counter() - t0
@@ -126,68 +125,110 @@ def main():
             raise SystemExit("the loss became non-finite; lower --learning-rate")
         if float(val) < best[0]:
             best = (float(val), theta)
-        if it == args.iterations:
+        if it == iterations:
             break
         updates, state = opt.update(g, state)
         theta = optax.apply_updates(theta, updates)
+    return best[0], with_theta(p0, best[1]).astype(np.float64), history
 
-    tuned = with_theta(p0, best[1]).astype(np.float64)
-    tuned_vals = {k: float(np.asarray(getattr(tuned, k))) for k in TUNED}
-    checks = {}
-    runs = {}
-    for name in ("sod", "toro1_modified_sod"):
-        before, rb = host_errors(name, 100, p0)
-        after, ra = host_errors(name, 100, tuned)
-        checks[name] = dict(before=before, after=after)
-        runs[name] = (rb, ra)
-        print(name, "before", before, "after", after)
 
-    out = dict(
-        machine=dict(
-            processor=platform.processor() or platform.machine(), cores=jax.device_count()
-        ),
-        device=str(jax.devices()[0]),
-        tune_problem="sod",
-        tune_resolution=args.tune_resolution,
-        tune_steps=f"fixed, {adaptive_steps} steps" if args.fixed_steps else "adaptive",
-        check_resolution=100,
-        held_out="toro1_modified_sod",
-        optimizer=f"optax.adam({args.learning_rate})",
-        defaults={k: float(np.asarray(getattr(p0, k))) for k in TUNED},
-        tuned=tuned_vals,
-        best_tuning_loss=best[0],
-        history=history,
-        checks=checks,
-    )
-    (HERE / f"{stem}.json").write_text(json.dumps(out, indent=2))
+def check(switch, kernel, p0, tuned):
+    """Host runs before and after at each check resolution: L1 errors and the gain."""
+    checks, runs = {}, {}
+    for name in ("sod",) + HELD_OUT:
+        for n in CHECK_RESOLUTIONS:
+            row = {}
+            for label, params in (("before", p0), ("after", tuned)):
+                sc = scene_for(name, n, switch, kernel)
+                r = m.simulate(sc, sc.t_end, params=params, progress=False)
+                e = shock_tube_errors(r.state, sc)
+                row[label] = {k: e[k] for k in ("l1_density", "l1_velocity", "l1_pressure")}
+                runs[(name, n, label)] = r
+            row["gain_l1_density"] = 1.0 - row["after"]["l1_density"] / row["before"]["l1_density"]
+            checks[f"{name}, {n}"] = row
+            print(name, n, row, flush=True)
+    return checks, runs
 
+
+def plot(out, runs, stem):
+    history = out["history"]
     fig, ax = plt.subplots(1, 3, figsize=(15, 4))
     ax[0].plot([h["loss"] for h in history], "o-")
     ax[0].set_xlabel("Adam iteration")
-    ax[0].set_ylabel(f"L1(rho), Sod, {args.tune_resolution} particles")
-    ax[0].set_title("tuning loss")
+    ax[0].set_ylabel(f"L1(rho), Sod, {out['tune_resolution']} particles")
+    ax[0].set_title(f"tuning loss ({out['switch']}, {out['kernel']} weight)")
     for k in TUNED:
         ax[1].plot([h["params"][k] for h in history], "o-", label=k)
     ax[1].set_yscale("log")
     ax[1].set_xlabel("Adam iteration")
-    ax[1].legend()
+    ax[1].legend(fontsize=8)
     ax[1].set_title("parameters")
-    name = "toro1_modified_sod"
+    name, n = HELD_OUT[-1], CHECK_RESOLUTIONS[0]
     prob = standard_problems()[name][0]
-    rb, ra = runs[name]
     xs = np.linspace(*prob.x_range, 1000)
     ax[2].plot(xs, sample(prob, xs, prob.t_end)[0], "k-", lw=1, label="exact")
-    for r, lab in ((rb, "defaults"), (ra, "tuned")):
-        fl = np.asarray(r.state.kind) == m.FLUID
-        x = np.asarray(r.state.position)[fl, 0]
-        ax[2].plot(x, np.asarray(r.state.density)[fl], ".", ms=2, label=lab)
+    for label in ("before", "after"):
+        st = runs[(name, n, label)].state
+        fl = np.asarray(st.kind) == m.FLUID
+        ax[2].plot(
+            np.asarray(st.position)[fl, 0],
+            np.asarray(st.density)[fl],
+            ".",
+            ms=2,
+            label="published constants" if label == "before" else "tuned",
+        )
     ax[2].set_xlim(*prob.x_range)
-    ax[2].set_title(f"held out: {name}, 100 particles, t = {prob.t_end}")
+    ax[2].set_title(f"held out: {name}, {n} particles, t = {prob.t_end}")
     ax[2].set_xlabel("x")
     ax[2].set_ylabel("rho")
     ax[2].legend()
+    fig.suptitle(f"{out['machine']} — float64", fontsize=9)
     fig.tight_layout()
     fig.savefig(HERE / f"{stem}.png", dpi=110)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--iterations", type=int, default=15)
+    ap.add_argument("--tune-resolution", type=int, default=100)
+    ap.add_argument("--learning-rate", type=float, default=0.15)
+    ap.add_argument("--switch", choices=sorted(SWITCHES), default="morris-monaghan")
+    ap.add_argument("--kernel", choices=sorted(GAS_KERNELS), default="mps")
+    ap.add_argument("--tag", default="", help="suffix of the output file names")
+    ap.add_argument(
+        "--fixed-steps",
+        action="store_true",
+        help="tune on fixed steps (as many as the adaptive run takes); by default the runs "
+        "are adaptive and the gradient is theirs",
+    )
+    args = ap.parse_args()
+    stem = "tune_artificial_viscosity" + (f"_{args.tag}" if args.tag else "")
+    sc = scene_for("sod", args.tune_resolution, args.switch, args.kernel)
+    adaptive_steps = m.simulate(sc, sc.t_end, progress=False).stats["steps"]
+    if args.fixed_steps:
+        dt = sc.t_end / adaptive_steps
+        sc = sc.replace(config=sc.config.replace(fixed_dt=True, dt_max=dt, force_cfl=0.0))
+    p0 = sc.params.replace(**START).astype(np.float64)
+    best_loss, tuned, history = tune(sc, p0, args.iterations, args.learning_rate)
+    checks, runs = check(args.switch, args.kernel, p0, tuned)
+    out = dict(
+        machine=machine(),
+        switch=args.switch,
+        kernel=args.kernel,
+        tune_problem="sod",
+        tune_resolution=args.tune_resolution,
+        tune_steps=f"fixed, {adaptive_steps} steps" if args.fixed_steps else "adaptive",
+        held_out=list(HELD_OUT),
+        check_resolutions=list(CHECK_RESOLUTIONS),
+        optimizer=f"optax.adam({args.learning_rate})",
+        start=dict(START),
+        tuned={k: float(np.asarray(getattr(tuned, k))) for k in TUNED},
+        best_tuning_loss=best_loss,
+        history=history,
+        checks=checks,
+    )
+    (HERE / f"{stem}.json").write_text(json.dumps(out, indent=2))
+    plot(out, runs, stem)
     print("wrote", HERE / f"{stem}.json")
 
 

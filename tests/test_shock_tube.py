@@ -10,7 +10,7 @@ from helpers import total_energy
 
 import mpsas_jax as m
 from mpsas_jax import riemann
-from mpsas_jax.validation import shock_tube_errors
+from mpsas_jax.validation import contact_pressure_error, shock_tube_errors
 
 
 @pytest.fixture(scope="module")
@@ -68,20 +68,38 @@ def test_sod_l1_density_converges_up_to_the_default_resolution(sod):
     assert order >= 0.6, order  # measured 0.68
 
 
-def test_sod_with_the_wendland_weight_is_more_accurate_and_stays_on_its_lattice():
+def test_sod_with_the_wendland_weight_and_a_smoothed_start():
     """``shock_tube(kernel="wendland")``, i.e. ``IdealGas(kernel=WendlandWeight(), radius=3.0)``,
-    on Sod at the default 100 particles along the tube: measured L1(rho) 0.00896 against the
-    MPS weight's 0.01122, held 10% above; the largest transverse speed 1.3e-12 against 0.0076
-    with the MPS weight (held to 1e-9). Its convergence (0.0151 / 0.0090 / 0.0055 / 0.0035 at
-    50 / 100 / 200 / 400) is in ``experiments/gas_kernels.json``."""
-    sc = m.scenes.shock_tube(kernel="wendland")
-    assert sc.config.material == m.effects.IdealGas(kernel=m.WendlandWeight(), radius=3.0)
-    st = m.simulate(sc, 0.2).state
-    l1 = shock_tube_errors(st, sc)["l1_density"]
-    vy = float(np.abs(np.asarray(st.velocity)[np.asarray(st.kind) == m.FLUID, 1]).max())
-    print(f"Wendland 3.0 at 100: L1 {l1:.5f}, transverse {vy:.2e}")
-    assert l1 <= 0.0099
-    assert vy <= 1e-9
+    on Sod at 50 particles along the tube, from the sharp jump and from one blended over a
+    spacing (``smoothing=1.0``; both runs share one compiled program). Measured: L1(rho)
+    0.01510 sharp (the MPS weight: 0.0172) and 0.01446 smoothed, held 10% above; the largest
+    transverse speed at round-off (held to 1e-9); the worst pressure within 3 spacings of the
+    contact 0.581 sharp and 0.174 smoothed, the smoothed one held 1.5x. The figures at
+    100-400 (L1 0.0090 / 0.0055 / 0.0035 sharp, 0.0079 / 0.0050 / 0.0032 smoothed) are in
+    ``experiments/gas_kernels.json``."""
+    with pytest.raises(ValueError, match="smoothing"):
+        m.scenes.shock_tube(smoothing=-1.0)
+    sharp = m.scenes.shock_tube(resolution=50, kernel="wendland")
+    assert sharp.config.material == m.effects.IdealGas(kernel=m.WendlandWeight(), radius=3.0)
+    smooth = m.scenes.shock_tube(resolution=50, kernel="wendland", smoothing=1.0)
+    x, p = np.asarray(smooth.state.position)[:, 0], np.asarray(smooth.state.pressure)
+    rho = np.asarray(smooth.state.density)
+    assert np.allclose(rho[x < 0.3], 1.0) and np.allclose(rho[x > 0.7], 0.125)
+    mid = np.abs(x - 0.5) < 0.26 * 0.02  # the odd rows' particles a quarter spacing away
+    assert np.allclose(np.abs(p[mid] - 0.55), 0.45 * np.tanh(0.25))
+    out = {}
+    for label, sc in (("sharp", sharp), ("smoothed", smooth)):
+        st = m.simulate(sc, 0.2).state
+        fluid = np.asarray(st.kind) == m.FLUID
+        out[label] = (
+            shock_tube_errors(st, sc)["l1_density"],
+            float(np.abs(np.asarray(st.velocity)[fluid, 1]).max()),
+            contact_pressure_error(st, sc),
+        )
+    print("Wendland 3.0 at 50 (L1, transverse, contact):", out)
+    assert out["sharp"][0] <= 0.0166 and out["smoothed"][0] <= 0.0159
+    assert out["sharp"][1] <= 1e-9 and out["smoothed"][1] <= 1e-9
+    assert out["smoothed"][2] <= 0.26
 
 
 HARD = {

@@ -44,6 +44,7 @@ def shock_tube(
     t_end: float | None = None,
     heat_conduction: bool = False,
     kernel: str = "mps",
+    smoothing: float = 0.0,
     name: str = "shock_tube",
 ) -> Scene:
     """A Riemann problem as a 2D particle strip (defaults: Sod 1978).
@@ -74,6 +75,11 @@ def shock_tube(
       t_end: end time (default 0.2, the Sod convention).
       heat_conduction: add the ``HeatConduction`` effect.
       kernel: the gas's kernel, ``"mps"`` (default) or ``"wendland"`` (:func:`gas_material`).
+      smoothing: width ``s`` of the initial jump in spacings ``dx`` (default 0: sharp). With
+        ``s > 0`` each particle takes ``q_L + (q_R - q_L)(1 + tanh((x - x0)/(s dx)))/2`` of
+        ``rho``, ``u`` and ``P``: a contact keeps the error its particles get next to a sharp
+        jump (Puri & Ramachandran 2014, arXiv:1311.2167), 60% of ``p*`` for Sod with the
+        Wendland weight against 18% with ``s = 1`` (``docs/validation.md``).
     """
     prob = RiemannProblem(
         left=tuple(left),
@@ -84,7 +90,7 @@ def shock_tube(
         t_end=float(0.2 if t_end is None else t_end),
         name=name,
     )
-    hexagonal = _check_tube(prob, resolution, rows, hexagonal)
+    hexagonal = _check_tube(prob, resolution, rows, hexagonal, smoothing)
     x_min, x_max = prob.x_range
     dx = (x_max - x_min) / resolution  # spacing along the tube
     # Inflow: gas moving into the tube must already be there (upstream of x_min / x_max), so
@@ -103,7 +109,9 @@ def shock_tube(
         (n_gas + 2 * wall_layers) * rows, config, what=f"shock_tube(resolution={resolution})"
     )
     # the lattice only after the memory check: a too-fine request must fail before allocating
-    state, domain = _tube_particles(prob, resolution, rows, hexagonal, wall_layers, ext_l, ext_r)
+    state, domain = _tube_particles(
+        prob, resolution, rows, hexagonal, wall_layers, ext_l, ext_r, float(smoothing)
+    )
     params = Params(gamma=float(gamma)).astype(np.float64)
     return Scene(
         name="shock_tube",
@@ -113,22 +121,33 @@ def shock_tube(
         state=state,
         t_end=prob.t_end,
         reference=prob,
-        options=dict(
-            left=list(map(float, left)),
-            right=list(map(float, right)),
-            gamma=float(gamma),
-            x0=float(x0),
-            x_range=list(map(float, x_range)),
-            resolution=int(resolution),
-            rows=int(rows),
-            hexagonal=bool(hexagonal),
-            kernel=str(kernel),
-        ),
+        options=_tube_options(prob, resolution, rows, hexagonal, kernel, smoothing),
     )
 
 
-def _check_tube(prob, resolution, rows, hexagonal) -> bool:
-    """Validate the tube's sizes; returns ``hexagonal`` as a bool."""
+def _tube_options(prob, resolution, rows, hexagonal, kernel, smoothing) -> dict:
+    """The scene's builder options (JSON-friendly), as :func:`shock_tube` takes them."""
+    return dict(
+        left=list(map(float, prob.left)),
+        right=list(map(float, prob.right)),
+        gamma=float(prob.gamma),
+        x0=float(prob.x0),
+        x_range=list(map(float, prob.x_range)),
+        resolution=int(resolution),
+        rows=int(rows),
+        hexagonal=bool(hexagonal),
+        kernel=str(kernel),
+        smoothing=float(smoothing),
+    )
+
+
+def _check_tube(prob, resolution, rows, hexagonal, smoothing) -> bool:
+    """Validate the tube's sizes and smoothing; returns ``hexagonal`` as a bool."""
+    number = isinstance(smoothing, (int, float, np.number)) and not isinstance(smoothing, bool)
+    if not (number and np.isfinite(smoothing) and smoothing >= 0):
+        raise ValueError(
+            f"smoothing must be a width >= 0 in spacings (0: a sharp jump), got {smoothing!r}"
+        )
     if not (isinstance(resolution, (int, np.integer)) and resolution > 0):
         raise ValueError(f"resolution must be an integer > 0, got {resolution!r}")
     if not (isinstance(rows, (int, np.integer)) and rows >= 1):
@@ -144,9 +163,10 @@ def _check_tube(prob, resolution, rows, hexagonal) -> bool:
     return hexagonal
 
 
-def _tube_particles(prob, resolution, rows, hexagonal, wall_layers, ext_l, ext_r):
+def _tube_particles(prob, resolution, rows, hexagonal, wall_layers, ext_l, ext_r, smoothing):
     """The strip's particles (gas, inflow and the end blocks) and the box that holds them
-    until ``t_end``: ``(state, domain)``."""
+    until ``t_end``: ``(state, domain)``. ``smoothing`` is the initial jump's width in ``dx``
+    (0: sharp)."""
     x_min = prob.x_range[0]
     dx = (prob.x_range[1] - x_min) / resolution
     dy = dx * np.sqrt(3.0) / 2.0 if hexagonal else dx
@@ -155,10 +175,12 @@ def _tube_particles(prob, resolution, rows, hexagonal, wall_layers, ext_l, ext_r
     i = np.arange(n_gas + 2 * wall_layers) - wall_layers - ext_l
     pos, ii, _ = strip_lattice(i, rows, dx, hexagonal)
     pos[:, 0] += x_min
-    on_left = pos[:, 0] < prob.x0
-    rho = np.where(on_left, prob.left[0], prob.right[0])
-    u = np.where(on_left, prob.left[1], prob.right[1])
-    p = np.where(on_left, prob.left[2], prob.right[2])
+    if smoothing > 0:
+        right = 0.5 * (1.0 + np.tanh((pos[:, 0] - prob.x0) / (smoothing * dx)))
+        rho, u, p = (a + (b - a) * right for a, b in zip(prob.left, prob.right, strict=True))
+    else:
+        on_left = pos[:, 0] < prob.x0
+        rho, u, p = (np.where(on_left, a, b) for a, b in zip(prob.left, prob.right, strict=True))
     kind = np.where((ii < -ext_l) | (ii >= resolution + ext_r), WALL, FLUID).astype(np.int32)
     vel = np.stack([u, np.zeros_like(u)], -1)
     energy = p / ((gamma - 1) * rho)
