@@ -78,19 +78,30 @@ def total_energy(state):
     return float(np.sum(np.asarray(state.mass)[f] * (0.5 * np.sum(v * v, -1) + e)))
 
 
+def transverse(state):
+    """The largest transverse speed of the gas over ``u*``."""
+    fluid = np.asarray(state.kind) == m.FLUID
+    return float(np.abs(np.asarray(state.velocity)[fluid, 1]).max() / U_STAR)
+
+
+def order_100_400(rows):
+    """The fitted order of L1(rho) between the rows at 100 and 400 particles."""
+    l1 = {r["resolution"]: r["l1_density"] for r in rows}
+    return float(np.log(l1[100] / l1[400]) / np.log(4.0))
+
+
 def sod(kernel, radius, resolution):
     scene = with_kernel(m.scenes.shock_tube(resolution=resolution), kernel, radius)
     t0 = time.perf_counter()
     r = m.simulate(scene, 0.2, progress=False)
     wall = time.perf_counter() - t0
     err = shock_tube_errors(r.state, scene)
-    fluid = np.asarray(r.state.kind) == m.FLUID
     return dict(
         resolution=resolution,
         l1_density=err["l1_density"],
         l1_velocity=err["l1_velocity"],
         l1_pressure=err["l1_pressure"],
-        transverse=float(np.abs(np.asarray(r.state.velocity)[fluid, 1]).max() / U_STAR),
+        transverse=transverse(r.state),
         steps=int(r.stats["steps"]),
         wall_s=wall,
     )
@@ -171,8 +182,7 @@ def tube_errors(name, resolution, kernel, radius, conductivity, smoothing=0.0):
     row = dict(resolution=resolution)
     row.update({k: err[k] for k in ("l1_density", "l1_velocity", "l1_pressure")})
     if name == "sod":
-        fluid = np.asarray(st.kind) == m.FLUID
-        row["transverse"] = float(np.abs(np.asarray(st.velocity)[fluid, 1]).max() / U_STAR)
+        row["transverse"] = transverse(st)
         row["contact"] = contact_pressure_error(st, scene)
     return row
 
@@ -185,9 +195,7 @@ def conductivity():
         for name in TUBES:
             res[name] = [tube_errors(name, n, kernel, radius, alpha_u) for n in (50, 100)]
         rows = res["sod"]
-        res["sod_order_100_400"] = float(
-            np.log(rows[0]["l1_density"] / rows[2]["l1_density"]) / np.log(4.0)
-        )
+        res["sod_order_100_400"] = order_100_400(rows)
         out[label] = res
         print(label, res, flush=True)
     return out
@@ -198,8 +206,7 @@ def smoothed():
     out = {}
     for label, (kernel, radius, alpha_u, width) in SMOOTHED.items():
         rows = [tube_errors("sod", n, kernel, radius, alpha_u, width) for n in (100, 200, 400)]
-        order = np.log(rows[0]["l1_density"] / rows[2]["l1_density"]) / np.log(4.0)
-        out[label] = dict(sod=rows, sod_order_100_400=float(order))
+        out[label] = dict(sod=rows, sod_order_100_400=order_100_400(rows))
         print(label, out[label], flush=True)
     return out
 
@@ -272,7 +279,7 @@ def main():
     for label, (kernel, radius) in KERNELS.items():
         out["sod"][label] = [sod(kernel, radius, n) for n in (50, 100, 200, 400)]
         rows = out["sod"][label]
-        order = np.log(rows[1]["l1_density"] / rows[3]["l1_density"]) / np.log(4.0)
+        order = order_100_400(rows)
         out.setdefault("order_100_400", {})[label] = float(order)
         print(label, [round(r["l1_density"], 5) for r in rows], f"order {order:.2f}", flush=True)
     names = ("toro3_blast_left", "toro4_blast_right", "einfeldt_123", "toro5_shock_collision")
