@@ -8,7 +8,9 @@ This script measures where that comes from:
   ``rho g (H - y)``): the acceleration over ``g`` of each of the top rows in the middle of the
   tank. Then the periodic layer (the same water and floor, periodic across, no side walls) run
   for 3 s from rest: how far its top row sinks, its largest speed before the last frame, and in
-  the last frame, whose two steps the run splits evenly (a shorter step).
+  the last frame, whose two steps the run splits evenly (a shorter step); with the density
+  error relaxed on the largest step (``Liquid.steady_relaxation``, the scenes' default) and on
+  the current one.
 * ``growth``: the periodic layer started with random fluid velocities (normal, per component,
   of ``amplitude sqrt(g H)``), 5 s, at amplitudes 1e-6, 1e-4 and 1e-3; at 1e-4 also with the
   density-error relaxation at 0 and 0.1 (default 0.01), with a viscosity of 1e-3 m^2/s
@@ -20,6 +22,9 @@ This script measures where that comes from:
   rest, the Jacobian of one step (fluid positions and velocities, every pressure; forward-mode
   differentiation through the pressure solve, the neighbour list held) and its eigenvalues
   ``lambda``: a mode grows at ``ln|lambda|/dt`` per second and turns at ``|arg lambda|/dt``.
+  The settled state is moved by up to 1e-6 spacings at random first (at rest the neighbours
+  of a row tie in pressure, where the stabiliser's minimum has no derivative); a second random
+  move checks that the rates do not depend on it.
   For the periodic layer at viscosities 1e-6 (water), 1e-4, 3e-4 and 1e-3 m^2/s and at half the
   step, and for the walled tank at 1e-6 and 3e-4: the four fastest rates, their frequencies, and
   where the fastest mode lives (its share of speed in the top row, and its horizontal
@@ -96,21 +101,33 @@ def first_step_balance(scene):
     return dict(rows=rows, largest_a_over_g=float(np.abs(a).max()))
 
 
-def layer_at_rest(scene, t_end=3.0):
-    """The periodic layer from rest: the top row's mean drop and the largest speeds."""
-    layer = periodic(scene)
-    r = m.simulate(layer, t_end, save_every=0.25, progress=False)
-    fluid = np.asarray(layer.state.kind) == m.FLUID
-    x0 = np.asarray(layer.state.position)[fluid]
-    top = x0[:, 1] > x0[:, 1].max() - 0.5 * layer.config.l0
-    u = [np.sqrt((np.asarray(f.velocity)[fluid] ** 2).sum(-1)).max() for f in r.frames]
-    drop = (np.asarray(r.frames[-1].position)[fluid][top, 1] - x0[top, 1]).mean()
-    out = dict(
-        top_row_drop_over_l0=float(-drop / layer.config.l0),
-        max_speed_before_last_frame=float(u[-2] / _u_ref(scene)),
-        max_speed_last_frame=float(u[-1] / _u_ref(scene)),
+def with_steady_relaxation(scene, steady):
+    effects = tuple(
+        dataclasses.replace(e, steady_relaxation=steady) if isinstance(e, m.effects.Liquid) else e
+        for e in scene.config.effects
     )
-    print("  periodic layer at rest:", out, flush=True)
+    return dataclasses.replace(scene, config=dataclasses.replace(scene.config, effects=effects))
+
+
+def layer_at_rest(scene, t_end=3.0):
+    """The periodic layer from rest: the top row's mean drop and the largest speeds, with the
+    density error relaxed on the largest step (the scenes' default) and on the current one."""
+    out = {}
+    for steady in (True, False):
+        layer = with_steady_relaxation(periodic(scene), steady)
+        r = m.simulate(layer, t_end, save_every=0.25, progress=False)
+        fluid = np.asarray(layer.state.kind) == m.FLUID
+        x0 = np.asarray(layer.state.position)[fluid]
+        top = x0[:, 1] > x0[:, 1].max() - 0.5 * layer.config.l0
+        u = [np.sqrt((np.asarray(f.velocity)[fluid] ** 2).sum(-1)).max() for f in r.frames]
+        drop = (np.asarray(r.frames[-1].position)[fluid][top, 1] - x0[top, 1]).mean()
+        key = "steady_relaxation" if steady else "relaxation_on_the_current_step"
+        out[key] = dict(
+            top_row_drop_over_l0=float(-drop / layer.config.l0),
+            max_speed_before_last_frame=float(u[-2] / _u_ref(scene)),
+            max_speed_last_frame=float(u[-1] / _u_ref(scene)),
+        )
+        print(f"  periodic layer at rest, {key}:", out[key], flush=True)
     return out
 
 
@@ -168,9 +185,17 @@ def cases(base):
     yield "tank (side walls), from rest", base, None
 
 
-def settled(scene, t_settle=3.0):
+def settled(scene, seed=0, t_settle=3.0, jitter=1e-6):
+    """The scene settled from rest for ``t_settle``, its fluid then moved by up to ``jitter``
+    spacings at random: at rest, neighbours of one row share a pressure, and the stabiliser's
+    minimum has no derivative at such a tie."""
     r = m.simulate(scene, t_settle, progress=False)
-    return dataclasses.replace(scene, state=jax.tree_util.tree_map(jnp.asarray, r.state))
+    st = jax.tree_util.tree_map(jnp.asarray, r.state)
+    fluid = np.asarray(st.kind) == m.FLUID
+    shift = np.zeros(st.position.shape)
+    rng = np.random.default_rng(seed)
+    shift[fluid] = rng.uniform(-1, 1, (fluid.sum(), 2)) * jitter * scene.config.l0
+    return dataclasses.replace(scene, state=st.replace(position=st.position + shift))
 
 
 def step_jacobian(scene):
@@ -198,9 +223,9 @@ def step_jacobian(scene):
     return np.asarray(jax.jacfwd(one)(pack(s0))), fluid
 
 
-def spectrum(label, scene, count=4):
+def spectrum(label, scene, count=4, seed=0):
     """The fastest growth rates of the step's linearisation and where its fastest mode is."""
-    scene = settled(scene)
+    scene = settled(scene, seed)
     t0 = time.perf_counter()
     J, fluid = step_jacobian(scene)
     lam, vec = np.linalg.eig(J)
@@ -234,7 +259,7 @@ def spectra(base):
     slow = dataclasses.replace(
         layer, config=dataclasses.replace(layer.config, dt_max=0.5 * layer.config.dt_max)
     )
-    runs = [spectrum("layer, water", layer)]
+    runs = [spectrum("layer, water", layer), spectrum("layer, water, other jitter", layer, seed=1)]
     for nu in (1e-4, 3e-4, 1e-3):
         runs.append(spectrum(f"layer, viscosity {nu:g}", periodic(quiet_tank(viscosity=nu))))
     runs.append(spectrum("layer, half step", slow))

@@ -6,14 +6,19 @@
   through a step (the flagged surface, with ``p = 0`` on the top row, misses it by 0.034
   rho g H, 260x the bound);
 * the resting tank with the corrected projection is quiet for 1.5 s, sampled at every step;
+* the last two (shorter) steps of a run leave a resting layer at rest;
 * the dam break's pressure noise at ``T = 1``.
 """
 
+import dataclasses
+
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import mpsas_jax as m
+from mpsas_jax import effects as fx
 from mpsas_jax import operators as ops
 from mpsas_jax.kernel import surface_rows
 from mpsas_jax.neighbors import build_pairs
@@ -111,6 +116,49 @@ def test_extrapolated_tank_is_quiet_for_one_and_a_half_seconds():
     assert abs(mean - 1.0) <= 0.007
     assert std <= 1.7e-4
     assert r.stats["cg_residual_max"] <= scene.config.cg_check * scene.config.tolerance(np.float64)
+
+
+def _periodic_layer(scene):
+    """The tank's water and floor, periodic across (no side walls)."""
+    st = scene.state
+    width = scene.reference.width
+    x = np.asarray(st.position)[:, 0]
+    keep = (x > 0) & (x < width)
+    n = keep.shape[0]
+    state = jax.tree_util.tree_map(
+        lambda a: a[keep] if getattr(a, "ndim", 0) >= 1 and a.shape[0] == n else a, st
+    )
+    domain = m.Domain(
+        box=(width, scene.domain.box[1]), periodic=(True, False), lower=(0.0, scene.domain.lower[1])
+    )
+    return dataclasses.replace(scene, state=state, domain=domain)
+
+
+@pytest.mark.parametrize("steady", [True, False])
+def test_the_last_steps_of_a_run_leave_a_resting_layer_at_rest(steady):
+    """The quiet layer (no side walls) settling from rest, run to 400.3 steps: the last two
+    steps are split evenly (0.65 dt each). Measured: its largest speed falls from 4.9e-5
+    sqrt(gH) 50 steps before the end to 3.0e-5 at the end (0.61 of it) with the relaxation on
+    the largest step (``Liquid.steady_relaxation``, the extrapolated scenes' default), and
+    jumps to 8.2e-4 (17x) with the relaxation on the current step, whose term stiffens as
+    ``1/dt^2``. Bound: 0.9 of the earlier speed (1.5x the measured 0.61)."""
+    scene = _periodic_layer(m.scenes.hydrostatic(surface="extrapolated", corrected_projection=True))
+    c = scene.config
+    assert c.material.steady_relaxation
+    effects = tuple(
+        dataclasses.replace(e, steady_relaxation=steady) if isinstance(e, fx.Liquid) else e
+        for e in c.effects
+    )
+    scene = dataclasses.replace(scene, config=dataclasses.replace(c, effects=effects))
+    r = m.simulate(scene, 400.3 * c.dt_max, save_every=50 * c.dt_max)
+    fluid = np.asarray(scene.state.kind) == m.FLUID
+    before, last = (np.abs(np.asarray(f.velocity)[fluid]).max() for f in r.frames[-2:])
+    print(f"\nsteady_relaxation={steady}: {before:.2e} -> {last:.2e} m/s at the end")
+    assert r.stats["steps"] == 401
+    if steady:
+        assert last <= 0.9 * before
+    else:
+        assert last > 5 * before  # the kick the option removes
 
 
 def test_dam_break_pressure_is_smooth_with_the_extrapolated_surface():

@@ -223,6 +223,14 @@ class Liquid(Material):
         a finite ``c`` the pressure integrates the density error step after step instead of
         following it (a compression front in a column at 30 m/s, flagged surface, then runs
         at 1.25 c, at 1.31 c with twice the particles). The two are the same equation as ``c -> inf``.
+      steady_relaxation: the density error relaxes on the scene's largest step
+        ``Config.dt_max`` instead of the current one: the relaxation's share per step is
+        ``gamma_r (dt/dt_max)^2``, so its term is ``gamma_r (n - n_ref)/(n0 dt_max^2)``. With
+        ``dt_max^2`` replaced by ``dt^2`` the term is a spring whose stiffness grows as the step
+        shrinks. A resting liquid held by it then moves whenever the step changes. At the end of
+        a run the last two steps are split evenly, and the periodic quiet layer jumps from
+        1e-8 to 8.4e-4 ``sqrt(g H)`` (5e-7 with this option;
+        ``experiments/quiet_surface.py``).
     """
 
     params: ClassVar[Mapping[str, Any]] = MappingProxyType(
@@ -233,6 +241,7 @@ class Liquid(Material):
     current_density: bool = False
     corrected_projection: bool = False
     state_relaxation: bool = True
+    steady_relaxation: bool = False
     stabilised_gradient = True
 
     def density(self, ctx):
@@ -250,7 +259,8 @@ class Liquid(Material):
         (``current_density``); ``n_ref`` is an effect's ``number_density_reference`` or
         ``n0``. With ``state_relaxation`` the term is ``chi gamma_r kappa (c^2 (n* -
         n_ref)/(chi n0) - p*)``: the carried pressure relaxed toward the equation of state,
-        the same term as ``c -> inf`` (``kappa p* -> 0``)."""
+        the same term as ``c -> inf`` (``kappa p* -> 0``). With ``steady_relaxation`` both
+        terms are scaled by ``(dt/dt_max)^2``."""
         c = ctx.config
         if self.current_density:
             n_star = ctx.n
@@ -264,6 +274,8 @@ class Liquid(Material):
         if self.state_relaxation:
             chi = compression_response(c.dim, c.re_density, c.hexagonal)
             source = source - chi * ctx.params.relaxation * self.kappa(ctx, ctx.p) * ctx.p
+        if self.steady_relaxation:
+            source = source * (ctx.dt / c.dt_max) ** 2
         return source
 
     def correct(self, ctx, u_star, p_new):

@@ -83,10 +83,15 @@ def _liquid_config(
     """The liquid scenes' configuration. ``surface="flagged"``: :class:`FreeSurface` (``p = 0``
     on the particles the number-density test flags); ``"extrapolated"``:
     :class:`ExtrapolatedSurface` (``p = 0`` half a row above the top particles, exact for a
-    linear pressure) with the density error measured at ``x^n`` (``Liquid.current_density``)
-    and a relaxation of ``EXTRAPOLATED_RELAXATION``."""
+    linear pressure) with the density error measured at ``x^n`` (``Liquid.current_density``),
+    relaxed on the scene's largest step (``Liquid.steady_relaxation``), and a relaxation of
+    ``EXTRAPOLATED_RELAXATION``."""
     if surface == "extrapolated":
-        liquid = fx.Liquid(current_density=True, corrected_projection=corrected_projection)
+        liquid = fx.Liquid(
+            current_density=True,
+            corrected_projection=corrected_projection,
+            steady_relaxation=True,
+        )
         surface_term = fx.ExtrapolatedSurface()
     else:
         liquid = fx.Liquid(corrected_projection=corrected_projection)
