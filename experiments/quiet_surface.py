@@ -54,7 +54,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from differentiable_benchmark import cpu_name  # noqa: E402  (experiments/ is on sys.path)
-from hydrostatic_diagnosis import periodic  # noqa: E402
+from hydrostatic_diagnosis import noisy, periodic  # noqa: E402
 
 import mpsas_jax as m  # noqa: E402
 from mpsas_jax.rollout import neighbor_search  # noqa: E402
@@ -129,14 +129,6 @@ def layer_at_rest(scene, t_end=3.0):
         )
         print(f"  periodic layer at rest, {key}:", out[key], flush=True)
     return out
-
-
-def noisy(scene, amplitude, seed=0):
-    rng = np.random.default_rng(seed)
-    fluid = np.asarray(scene.state.kind) == m.FLUID
-    u = np.zeros((scene.num_particles, 2))
-    u[fluid] = rng.normal(size=(fluid.sum(), 2)) * amplitude * _u_ref(scene)
-    return dataclasses.replace(scene, state=scene.state.replace(velocity=jnp.asarray(u)))
 
 
 def growth(label, scene, params=None):
