@@ -228,8 +228,8 @@ class Liquid(Material):
         ``gamma_r (dt/dt_max)^2``, so its term is ``gamma_r (n - n_ref)/(n0 dt_max^2)``. With
         ``dt_max^2`` replaced by ``dt^2`` the term is a spring whose stiffness grows as the step
         shrinks. A resting liquid held by it then moves whenever the step changes. At the end of
-        a run the last two steps are split evenly, and the periodic quiet layer jumps from
-        1e-8 to 8.4e-4 ``sqrt(g H)`` (5e-7 with this option;
+        a run the last two steps are split evenly, and the quiet layer without side walls jumps
+        from 1e-8 to 8.4e-4 ``sqrt(g H)`` (to 5e-9 with this option;
         ``experiments/quiet_surface.py``).
     """
 
