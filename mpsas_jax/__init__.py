@@ -9,6 +9,7 @@ from . import blast as blast
 from . import differentiable as differentiable
 from . import effects as effects
 from . import io as io
+from . import multigrid as multigrid
 from . import operators as operators
 from . import plot as plot
 from . import resources as resources
@@ -23,6 +24,8 @@ from .kernel import MPSWeight as MPSWeight
 from .kernel import WendlandWeight as WendlandWeight
 from .kernel import lattice_constants as lattice_constants
 from .kernel import weight as weight
+from .multigrid import Jacobi as Jacobi
+from .multigrid import Multigrid as Multigrid
 from .neighbors import Domain as Domain
 from .neighbors import NeighborSearch as NeighborSearch
 from .neighbors import Pairs as Pairs

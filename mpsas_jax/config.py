@@ -7,10 +7,12 @@ differentiate or ``vmap`` over belong in :class:`mpsas_jax.state.Params` instead
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 
 from .kernel import lattice_constants
+from .multigrid import Automatic
 
 __all__ = ["Config"]
 
@@ -39,6 +41,10 @@ class Config:
       cg_tol: relative residual at which CG stops (None: 1e-8 in float64, 1e-5 in float32).
       cg_maxiter: CG iteration cap; a solve that ends above ``cg_check * cg_tol`` is reported.
       cg_check: factor on ``cg_tol`` above which a solve counts as not converged.
+      preconditioner: CG's preconditioner, built every step from the pressure system
+        (:mod:`mpsas_jax.multigrid`): :class:`~mpsas_jax.multigrid.Jacobi`,
+        :class:`~mpsas_jax.multigrid.Multigrid`, or :class:`~mpsas_jax.multigrid.Automatic`
+        (default: multigrid above 4,000 particles, where it is faster; ``docs/performance.md``).
       skin: Verlet skin of the neighbour list, in ``l0``.
       hexagonal: the scene starts on a hexagonal lattice (2D), so ``n0``, ``lambda`` and the
         free-surface neighbour count are measured on that lattice
@@ -65,6 +71,7 @@ class Config:
     cg_tol: float | None = None
     cg_maxiter: int = 2000
     cg_check: float = 10.0
+    preconditioner: Any = Automatic()
     skin: float = 0.3
     hexagonal: bool = False
     capacity_multiplier: float = 1.3

@@ -133,15 +133,21 @@ def pcg(matvec, b, x0, *, tol: float, atol: float, maxiter: int, precond, check=
     return x0 + d, iterations
 
 
-def solve(system: PressureSystem, x0, *, tol: float, maxiter: int, check=None):
-    """Jacobi-preconditioned CG from the warm start ``x0``.
+def solve(system: PressureSystem, x0, *, tol: float, maxiter: int, check=None, precond=None):
+    """Preconditioned CG from the warm start ``x0`` (``precond``: a function ``r -> z``, such
+    as :meth:`mpsas_jax.multigrid.Multigrid.build` gives; None: Jacobi).
 
     Returns ``(x, residual, iterations)`` with ``residual = |b - A x| / |b|`` (0 when
     ``b = 0``). The derivative of ``x`` is an implicit (adjoint) CG solve, accurate only when
     both solves converge; with ``check`` (see :func:`pcg`) an unconverged solve, forward or
     adjoint, gives NaN instead.
     """
-    inv_diag = 1.0 / system.diagonal()
+    if precond is None:
+        inv_diag = 1.0 / system.diagonal()
+
+        def precond(r):
+            return inv_diag * r
+
     x0 = x0 * system.active
     x, iterations = pcg(
         system.matvec,
@@ -152,7 +158,7 @@ def solve(system: PressureSystem, x0, *, tol: float, maxiter: int, check=None):
         # routine, and a zero right-hand side with atol = 0 would iterate into 0/0
         atol=float(np.finfo(system.rhs.dtype).tiny ** 0.25),
         maxiter=maxiter,
-        precond=lambda r: inv_diag * r,
+        precond=precond,
         check=check,
     )
     # a diagnostic only: computed on stopped values, so that no tangent of |r| (undefined at

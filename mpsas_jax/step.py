@@ -370,12 +370,16 @@ def make_step(config: Config, domain: Domain, traced: bool = False):
         ctx, a = _predict(ctx)
         with jax.named_scope("pressure_solve"):
             system, dirichlet, active = _pressure_system(ctx)
+            precond = config.preconditioner.build(
+                system, state.position, domain, config.l0, config.re_laplacian
+            )
             p_new, residual, iterations = solve(
                 system,
                 ctx.p,
                 tol=config.tolerance(system.rhs.dtype),
                 maxiter=config.cg_maxiter,
                 check=config.cg_check if traced else None,
+                precond=precond,
             )
         ctx, p_new = _correct(ctx, p_new, dirichlet, active)
         new = _advance(ctx, domain, p_new)

@@ -8,6 +8,7 @@ import numpy as np
 
 from .. import effects as fx
 from ..config import Config
+from ..multigrid import Automatic
 from ..neighbors import Domain
 from ..resources import check_memory
 from ..state import Params, params_for
@@ -151,6 +152,13 @@ def _tank_scene(name, *, tank, fluid, dx, hexagonal, config, params, t_end, refe
     # open sky above the tank (SKY times as tall as the tank) so a splash stays inside the box
     box = (width + 2 * (layers * l0 + margin), (1 + SKY) * height + layers * l0 + 2 * margin)
     domain = Domain(box=box, periodic=(False, False), lower=lower)
+    if isinstance(config.preconditioner, Automatic):
+        # the multigrid's cells cover the tank, not the sky (a splash joins the top cells)
+        tank_box = (lower, (width - lower[0], height - lower[1]))
+        mg = dataclasses.replace(config.preconditioner.multigrid, box=tank_box)
+        config = dataclasses.replace(
+            config, preconditioner=dataclasses.replace(config.preconditioner, multigrid=mg)
+        )
     n = len(pos)
     rho0 = float(params.rest_density)
     state = make_state(
