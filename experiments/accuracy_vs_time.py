@@ -8,7 +8,7 @@ T = t sqrt(2g/a) = 3.2, with both front measures of :mod:`mpsas_jax.validation`)
 with the compile time kept apart, the particle count, steps, CG iterations per step and the
 peak resident memory. Each run is its own subprocess, so its peak memory and compile time are
 its own. The sweep is one factor at a time around the defaults (resolution at 5 levels for
-Sod and 4 for the dam break, the CFL number at 3, the CG tolerance at 3, the artificial
+Sod and 4 for the dam break, the CFL number at 3, the CG tolerance at 3, the preconditioner (Jacobi or multigrid at 30 and 40), the artificial
 viscosity at the defaults (tuned by ``tune_artificial_viscosity.py``) and at the untuned
 constants they started from (Monaghan's alpha = 1, beta = 2, switch 0.1, 0.2:
 ``av="monaghan"``), and float32), plus Sod with the Wendland weight (``kernel="wendland"``,
@@ -57,6 +57,9 @@ DAM = [
     dict(resolution=20, dtype="float32"),
     dict(resolution=30, cg_tol=1e-6),
     dict(resolution=15, cg_tol=1e-6),
+    dict(resolution=30, preconditioner="multigrid"),
+    dict(resolution=40, preconditioner="multigrid"),
+    dict(resolution=40, preconditioner="jacobi"),
 ]
 
 
@@ -82,6 +85,9 @@ def run_one(scene_name, spec):
         a = scene.reference.a
         t_end = T_FRONT / math.sqrt(2 * scene.reference.g / a)
     changes = {k: spec[k] for k in ("cfl", "cg_tol") if k in spec}
+    if "preconditioner" in spec:
+        mg = scene.config.preconditioner.multigrid
+        changes["preconditioner"] = mg if spec["preconditioner"] == "multigrid" else m.Jacobi()
     if changes:
         scene = scene.replace(config=scene.config.replace(**changes))
     params = scene.params
@@ -124,7 +130,16 @@ def run_one(scene_name, spec):
 
 def label(spec):
     parts = [f"res {spec['resolution']}"]
-    for k in ("kernel", "smoothing", "conductivity", "cfl", "cg_tol", "av", "dtype"):
+    for k in (
+        "kernel",
+        "smoothing",
+        "conductivity",
+        "cfl",
+        "cg_tol",
+        "av",
+        "dtype",
+        "preconditioner",
+    ):
         if k in spec:
             parts.append(f"{k} {spec[k]}")
     return ", ".join(parts)

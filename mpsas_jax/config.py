@@ -44,7 +44,7 @@ class Config:
       preconditioner: CG's preconditioner, built every step from the pressure system
         (:mod:`mpsas_jax.multigrid`): :class:`~mpsas_jax.multigrid.Jacobi`,
         :class:`~mpsas_jax.multigrid.Multigrid`, or :class:`~mpsas_jax.multigrid.Automatic`
-        (default: multigrid above 4,000 particles, where it is faster; ``docs/performance.md``).
+        (default: multigrid above 8,000 particles, where it is faster; ``docs/performance.md``).
       skin: Verlet skin of the neighbour list, in ``l0``.
       hexagonal: the scene starts on a hexagonal lattice (2D), so ``n0``, ``lambda`` and the
         free-surface neighbour count are measured on that lattice

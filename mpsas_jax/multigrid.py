@@ -300,7 +300,7 @@ class Multigrid:
 class Automatic:
     """:class:`Multigrid` for systems of more than ``threshold`` rows, :class:`Jacobi` below."""
 
-    threshold: int = 4000
+    threshold: int = 8000
     multigrid: Multigrid = Multigrid()
 
     def build(self, system, position, domain, l0, radius):
