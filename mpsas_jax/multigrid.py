@@ -217,13 +217,22 @@ class Multigrid:
     """One symmetric V-cycle of aggregation multigrid as CG's preconditioner (module notes).
 
     Attributes:
-      cell: side of the first level's aggregates, in ``l0`` (2: about four particles a cell
-        on the 2D lattice).
-      smoothing: damped Jacobi sweeps before and after each coarse correction.
+      cell: side of the first level's aggregates, in ``l0``. At 3.2 (default) a coupling within
+        ``re_laplacian = 3.1 l0`` is at most one cell away, so every level is a
+        ``3^d``-point stencil (about ten particles a cell on the 2D lattice).
+      smoothing: damped Jacobi sweeps before and after each coarse correction of the grids
+        (and, with ``additive=False``, of the particles).
       damping: the Jacobi weight ``omega``.
       coarsest: the coarsest grid has at most this many cells (solved exactly).
       box: ``(lower, upper)`` the grid covers (None: the domain; a scene with an open sky sets
         its tank, and particles beyond it join the border cells).
+      additive: on the particles, add the coarse correction to one Jacobi step,
+        ``z = omega D^-1 r + P V(P^T r)`` (``V`` the grids' V-cycle), instead of smoothing
+        before and after it (``False``: fewer iterations, two more matrix-vector products in
+        each).
+      overcorrection: the factor on every coarse correction of the V-cycle (and, with
+        ``additive=False``, on the particles' one): a piecewise-constant prolongation makes
+        the correction too small (Braess 1995). Between 1 and 2.
     """
 
     cell: float = 3.2
@@ -239,6 +248,11 @@ class Multigrid:
             raise ValueError(
                 "Multigrid needs cell > 0, smoothing >= 1 and 0 < damping <= 1, got "
                 f"cell={self.cell!r}, smoothing={self.smoothing!r}, damping={self.damping!r}"
+            )
+        if not 1.0 <= self.overcorrection < 2.0:
+            raise ValueError(
+                f"Multigrid.overcorrection must be in [1, 2), got {self.overcorrection!r}: "
+                "at 2 or more the cycle is no longer a positive-definite preconditioner"
             )
 
     def grid(self, domain, l0, radius) -> Grid:

@@ -207,6 +207,8 @@ def test_automatic_choice_and_bad_settings():
         Multigrid(cell=0.0)
     with pytest.raises(ValueError, match="damping"):
         Multigrid(damping=1.5)
+    with pytest.raises(ValueError, match="overcorrection"):
+        Multigrid(overcorrection=2.0)
 
 
 def test_grid_covers_periodic_axes_exactly():
