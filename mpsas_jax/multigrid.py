@@ -13,8 +13,11 @@ pressure solves; Osaki, Morikawa & Asai 2023 for aggregating by background cells
   by segment sums into a ``(2 s + 1)^d``-point stencil per cell;
 * each further level merges ``2^d`` cells (the Galerkin product on the grid, fixed shapes),
   down to a grid of at most ``coarsest`` cells, solved exactly by a Cholesky factorisation;
-* every level smooths with damped Jacobi, ``smoothing`` sweeps before and after the coarse
-  correction (the same sweeps, so the cycle is symmetric and CG's preconditioner stays SPD).
+* every grid level smooths with damped Jacobi, ``smoothing`` sweeps before and after its
+  coarse correction (the same sweeps, so the cycle is symmetric and CG's preconditioner stays
+  SPD), and scales the correction by ``overcorrection`` (Braess 1995);
+* on the particles the coarse correction is added to one Jacobi step (``additive``, default)
+  or smoothed before and after like the grids.
 
 Everything is built inside the step from the step's system, with fixed shapes, so it works
 under ``jit``, ``vmap`` and ``grad``; the preconditioner carries no derivative (the solve's

@@ -3,7 +3,10 @@
 import jax.numpy as jnp
 import numpy as np
 
+from mpsas_jax import lattice_constants
+from mpsas_jax import operators as ops
 from mpsas_jax.neighbors import Domain, NeighborSearch, build_pairs
+from mpsas_jax.pressure import PressureSystem
 
 
 def total_energy(state):
@@ -32,6 +35,29 @@ def pairs_for(points, cutoff, dtype=np.float64, margin=4.0):
     x = jnp.asarray(pts, dtype)
     nbrs = search.allocate(x)
     return x, build_pairs(x, nbrs.idx, dom), nbrs
+
+
+def laplacian_system(dtype, kappa=0.0, side=8, jitter=0.25, seed=0, dirichlet_top=True):
+    """``(system, active, x)``: the pressure system of a jittered ``side x side`` square block
+    (its pair Laplacian at ``re = 3.1`` plus ``kappa``, the top row Dirichlet if asked, a
+    random right-hand side) and the block's positions."""
+    pts = lattice(2, side, jitter=jitter, seed=seed)
+    re = 3.1
+    n0, lam, _ = lattice_constants(2, re)
+    x, pairs, _ = pairs_for(pts, re, dtype)
+    w = ops.pair_weights(pairs, re)
+    active = np.ones(len(pts))
+    if dirichlet_top:
+        active[pts[:, 1] > pts[:, 1].max() - 0.5] = 0.0
+    rhs = np.random.default_rng(seed).normal(size=len(pts)) * active
+    system = PressureSystem(
+        j=pairs.j,
+        coupling=(4 / (lam * n0)) * w,
+        kappa=jnp.full(len(pts), kappa, dtype),
+        active=jnp.asarray(active, dtype),
+        rhs=jnp.asarray(rhs, dtype),
+    )
+    return system, active, x
 
 
 def brute(points, re, n0, lam, phi=None, u=None, stabilise=False):

@@ -8,14 +8,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from conftest import tol_for
-from helpers import lattice, pairs_for
+from helpers import laplacian_system
 
 import mpsas_jax as m
-from mpsas_jax import lattice_constants
-from mpsas_jax import operators as ops
 from mpsas_jax import step as stepmod
 from mpsas_jax.multigrid import Automatic, Grid, Jacobi, Multigrid
-from mpsas_jax.pressure import PressureSystem, assemble_dense, solve
+from mpsas_jax.pressure import assemble_dense, solve
 from mpsas_jax.rollout import neighbor_search
 
 
@@ -54,21 +52,7 @@ def jitted_solve(system, position, domain, preconditioner, l0, radius, tol, maxi
 def _lattice_system(dtype, kappa, side=24, seed=0):
     """A jittered square block with a Dirichlet top row, its pair Laplacian plus ``kappa``,
     and the domain of its pair table."""
-    pts = lattice(2, side, jitter=0.2, seed=seed)
-    re = 3.1
-    n0, lam, _ = lattice_constants(2, re)
-    x, pairs, nbrs = pairs_for(pts, re, dtype)
-    w = ops.pair_weights(pairs, re)
-    active = np.ones(len(pts))
-    active[pts[:, 1] > pts[:, 1].max() - 0.5] = 0.0
-    rhs = np.random.default_rng(seed).normal(size=len(pts)) * active
-    system = PressureSystem(
-        j=pairs.j,
-        coupling=(4 / (lam * n0)) * w,
-        kappa=jnp.full(len(pts), kappa, dtype),
-        active=jnp.asarray(active, dtype),
-        rhs=jnp.asarray(rhs, dtype),
-    )
+    system, _, x = laplacian_system(dtype, kappa, side=side, jitter=0.2, seed=seed)
     box = tuple(float(v) for v in np.asarray(x).max(0) + 4.0)
     return system, x, m.Domain(box=box, periodic=(False, False))
 
@@ -108,6 +92,7 @@ def test_multigrid_preconditioner_is_symmetric_and_positive():
             return jax.vmap(precond, in_axes=1, out_axes=1)(jnp.eye(system.rhs.shape[0]))
 
         B = np.asarray(matrix(system, x))[act][:, act]
+        # symmetric by construction: only the round-off of the cycle's sums differs
         np.testing.assert_allclose(B, B.T, atol=1e-12 * np.abs(B).max())
         assert np.linalg.eigvalsh(0.5 * (B + B.T)).min() > 0
 
@@ -121,6 +106,8 @@ def test_periodic_helmholtz_system_matches_jacobi():
     x_mg, res_mg, _ = cold_solve(sc, mg, tol=1e-11)
     x_j, res_j, _ = cold_solve(sc, Jacobi(), tol=1e-11)
     assert float(res_mg) <= 1e-11 and float(res_j) <= 1e-11
+    # both solved to a relative residual of 1e-11: they agree to 1e-11 times the condition
+    # number, and 1e-8 allows a condition number of up to 1e3
     np.testing.assert_allclose(x_mg, x_j, rtol=1e-8, atol=1e-8 * float(jnp.abs(x_j).max()))
 
 
@@ -173,6 +160,8 @@ def test_vmapped_multigrid_solves_equal_single_ones():
     one = jax.jit(one)
     batched = jax.jit(jax.vmap(one))(rhs)
     for k in range(2):
+        # the same iterations batched: only the order of the reductions differs, so the two
+        # are round-off apart (amplified over the iterations)
         np.testing.assert_allclose(batched[k], one(rhs[k]), rtol=1e-10, atol=1e-12)
 
 

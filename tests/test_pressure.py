@@ -5,32 +5,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from conftest import tol_for
-from helpers import lattice, pairs_for
+from helpers import laplacian_system
 
 import mpsas_jax as m
-from mpsas_jax import lattice_constants
-from mpsas_jax import operators as ops
-from mpsas_jax.pressure import PressureSystem, assemble_dense, pcg, solve
+from mpsas_jax.pressure import assemble_dense, pcg, solve
 
 
 def _system(dtype, kappa_value=0.0, dirichlet_top=True, seed=0):
-    pts = lattice(2, 8, jitter=0.25, seed=seed)
-    re = 3.1
-    n0, lam, _ = lattice_constants(2, re)
-    x, pairs, _ = pairs_for(pts, re, dtype)
-    w = ops.pair_weights(pairs, re)
-    rng = np.random.default_rng(seed)
-    active = np.ones(len(pts))
-    if dirichlet_top:
-        active[pts[:, 1] > pts[:, 1].max() - 0.5] = 0.0
-    rhs = rng.normal(size=len(pts)) * active
-    sys_ = PressureSystem(
-        j=pairs.j,
-        coupling=(4 / (lam * n0)) * w,
-        kappa=jnp.full(len(pts), kappa_value, dtype),
-        active=jnp.asarray(active, dtype),
-        rhs=jnp.asarray(rhs, dtype),
-    )
+    sys_, active, _ = laplacian_system(dtype, kappa_value, seed=seed, dirichlet_top=dirichlet_top)
     return sys_, active
 
 
