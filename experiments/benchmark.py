@@ -1,6 +1,7 @@
-"""Performance benchmark: particle-steps per second against N, the time of a step split into its
-parts, CG iterations, compile time, peak memory, and the CG matrix-vector product against this
-machine's memory bandwidth.
+"""Performance benchmark: particle-steps per second against N with either preconditioner of the
+pressure solve (Jacobi and multigrid side by side), the time of a step split into its parts, CG
+iterations, compile time, peak memory, and the CG matrix-vector product against this machine's
+memory bandwidth.
 
     python experiments/benchmark.py            # the full study (about 15 minutes on 2 cores)
     python experiments/benchmark.py --quick    # small sizes only (a smoke run)
@@ -10,7 +11,8 @@ Writes ``benchmark.json`` and ``benchmark.png`` next to this file (``benchmark_q
 ``--quick``). Every size runs in its own subprocess, so that its peak resident memory and its
 compile time are its own. It runs unchanged on a GPU and records the device's name.
 
-What is measured, per scene and size:
+What is measured, per scene, size and preconditioner (``jacobi``: ``multigrid.Jacobi``;
+``multigrid``: the scene's ``Multigrid``, which ``Automatic`` picks above its threshold):
 
 * ``particle_steps_per_s``: ``N * steps / wall`` of a host-driven run (:func:`simulate`) after
   a warm-up run of the same shape (compile excluded, reported separately as ``compile_s``).
@@ -29,6 +31,8 @@ What is measured, per scene and size:
   cells, whose rebuild cost per particle shows that the neighbour search stays linear in N.
 * ``peak_rss_mb`` (the subprocess's maximum resident set) and XLA's own memory analysis of
   the compiled chunk.
+
+PySPH's dam break side by side with the project's is ``pysph_comparison.py``.
 """
 
 from __future__ import annotations
@@ -62,6 +66,7 @@ SIZES = {
     ],
 }
 QUICK = {"dam_break": SIZES["dam_break"][:2], "shock_tube": SIZES["shock_tube"][:2]}
+PRECONDITIONERS = ("jacobi", "multigrid")
 # the default 12-row Sod strip, lengthened only: thinner than three neighbour cells across, so
 # the search pads its box (NeighborSearch.search_box); the cost per particle-step must stay flat
 STRIP = [dict(resolution=r) for r in (100, 200, 400, 800, 1600)]
@@ -144,7 +149,11 @@ def one(scene_name, kwargs, steps):
     from mpsas_jax.rollout import neighbor_search
     from mpsas_jax.step import make_step
 
+    kwargs = dict(kwargs)
+    precond_name = kwargs.pop("preconditioner", None)
     scene = getattr(m.scenes, scene_name)(**kwargs)
+    if precond_name is not None:
+        scene = _with_preconditioner(scene, precond_name)
     n = int(scene.state.position.shape[0])
     chunk = min(steps, scene.config.chunk_steps)
     t_big = 1e3 * float(scene.t_end)  # never reached: the run is cut by max_steps
@@ -154,6 +163,7 @@ def one(scene_name, kwargs, steps):
     out = dict(
         scene=scene_name,
         options=kwargs,
+        preconditioner=precond_name or "default",
         num_particles=n,
         num_fluid=st["num_fluid"],
         steps=st["steps"],
@@ -250,41 +260,21 @@ def one(scene_name, kwargs, steps):
     return out
 
 
-def dam_break_like_pysph():
-    """PySPH's 2D dam break set-up (a = 1 m column of height 2 m, spacing 0.03 m) to t = 0.7 s,
-    then on to t = 1.4 s (past the impact on the far wall)."""
-    import jax
+def _with_preconditioner(scene, name):
+    """``scene`` whose pressure solve uses ``name``: ``"jacobi"`` or ``"multigrid"`` (the
+    scene's own multigrid settings, those its ``Automatic`` holds)."""
+    import dataclasses
 
-    jax.config.update("jax_enable_x64", True)
+    from mpsas_jax.multigrid import Automatic, Jacobi, Multigrid
 
-    import mpsas_jax as m
-    from mpsas_jax import validation as val
-
-    scene = m.scenes.dam_break(column=(1.0, 2.0), tank=(4.0, 3.0), resolution=33)
-    m.simulate(scene, 0.01)  # compile
-    out = {}
-    for t_end in (0.7, 1.4):
-        try:
-            res = m.simulate(scene, t_end, save_every=0.02)
-        except m.SimulationError as err:
-            out[f"t{t_end}"] = dict(t_end=t_end, failed=str(err)[:400])
-            continue
-        fe = val.dam_break_front_errors(res.frames, scene)
-        st = res.stats
-        out[f"t{t_end}"] = dict(
-            t_end=t_end,
-            spacing_m=scene.config.l0,
-            num_particles=st["num_particles"],
-            num_fluid=st["num_fluid"],
-            steps=st["steps"],
-            wall_s=st["wall_time_s"],
-            compile_s=st["compile_time_s"],
-            particle_steps_per_s=st["particle_steps_per_s"],
-            cg_iterations_per_step=st["cg_iterations_per_step"],
-            front_deviation=fe["front_deviation"],
-            front_deviation_connected=fe["front_deviation_connected"],
-        )
-    return out
+    current = scene.config.preconditioner
+    if name == "jacobi":
+        chosen = Jacobi()
+    elif name == "multigrid":
+        chosen = current.multigrid if isinstance(current, Automatic) else Multigrid()
+    else:
+        raise ValueError(f"preconditioner must be 'jacobi' or 'multigrid', got {name!r}")
+    return dataclasses.replace(scene, config=scene.config.replace(preconditioner=chosen))
 
 
 def _subprocess(args):
@@ -333,51 +323,58 @@ def _strip_panel(ax, strip):
     )
 
 
+def _style(name):
+    """Line style of a throughput series ``"<scene> (<preconditioner>)"``: a colour per scene,
+    solid for multigrid, dashed for Jacobi."""
+    colour = "C1" if name.startswith("shock_tube") else "C0"
+    return dict(color=colour, ls="--" if "jacobi" in name else "-", marker="o")
+
+
 def plot(data, path):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
 
-    fig, axes = plt.subplots(1, 4, figsize=(20, 4.2))
+    fig, axes = plt.subplots(1, 5, figsize=(25, 4.2))
     for name, rows in data["throughput"].items():
         rows = [r for r in rows if "error" not in r]
         n = [r["num_particles"] for r in rows]
-        axes[0].loglog(n, [r["particle_steps_per_s"] for r in rows], "o-", label=name)
-        axes[1].semilogx(
-            n,
-            [1e6 * r["wall_s"] / (r["steps"] * r["num_particles"]) for r in rows],
-            "o-",
-            label=name,
-        )
-        axes[2].semilogx(
-            n, [r["matvec"]["fraction_of_copy_bandwidth"] for r in rows], "o-", label=name
-        )
+        us = [1e6 * r["wall_s"] / (r["steps"] * r["num_particles"]) for r in rows]
+        kw = dict(_style(name), label=name)
+        axes[0].loglog(n, [r["particle_steps_per_s"] for r in rows], **kw)
+        axes[1].semilogx(n, us, **kw)
+        axes[2].loglog(n, [r["cg_iterations_per_step"] for r in rows], **kw)
+        axes[3].semilogx(n, [r["matvec"]["fraction_of_copy_bandwidth"] for r in rows], **kw)
     dev = data["device"]
     axes[0].set(
         xlabel="particles N",
         ylabel="particle-steps / s",
         title=f"throughput ({dev.get('cpu_model', dev['device_kind'])[:40]})",
     )
-    axes[1].set(xlabel="particles N", ylabel="µs per particle-step", title="per-particle cost")
-    axes[2].axhline(0.25, color="k", ls=":", label="target 25%")
-    axes[2].set(
+    axes[1].set(
+        xlabel="particles N",
+        ylabel="µs per particle-step",
+        title="per-particle cost",
+        ylim=(0, None),
+    )
+    axes[2].set(xlabel="particles N", ylabel="CG iterations per step", title="pressure solve")
+    axes[3].set(
         xlabel="particles N",
         ylabel="matvec bytes/s ÷ copy bytes/s",
         title="CG matvec vs copy bandwidth",
         ylim=(0, None),
     )
     if "strip" in data:
-        _strip_panel(axes[3], data["strip"])
+        _strip_panel(axes[4], data["strip"])
     else:
-        axes[3].set_visible(False)
-    from matplotlib.ticker import NullFormatter
-
+        axes[4].set_visible(False)
     for ax in axes:
         ax.xaxis.set_minor_formatter(NullFormatter())
         ax.yaxis.set_minor_formatter(NullFormatter())
         ax.grid(alpha=0.3, which="both")
-        ax.legend()
+        ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
@@ -387,33 +384,18 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="the two smallest sizes only")
     ap.add_argument("--steps", type=int, default=30, help="timed steps per size")
     ap.add_argument("--one", nargs=2, metavar=("SCENE", "KWARGS_JSON"), help=argparse.SUPPRESS)
-    ap.add_argument("--pysph", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--plot-only", action="store_true", help="redraw benchmark.png from the JSON")
     ap.add_argument(
         "--strip-only",
         action="store_true",
         help="rerun only the 12-row shock-tube strip (100 to 1600 along the tube) into the JSON",
     )
-    ap.add_argument(
-        "--pysph-only",
-        action="store_true",
-        help="rerun only the PySPH comparison into benchmark.json",
-    )
     args = ap.parse_args(argv)
     if args.one:
         print(json.dumps(one(args.one[0], json.loads(args.one[1]), args.steps)))
         return
-    if args.pysph:
-        print(json.dumps(dam_break_like_pysph()))
-        return
     if args.plot_only:
         plot(json.loads((HERE / "benchmark.json").read_text()), HERE / "benchmark.png")
-        return
-    if args.pysph_only:
-        data = json.loads((HERE / "benchmark.json").read_text())
-        data["pysph_dam_break"] = _subprocess(["--pysph"])
-        print("PySPH-like dam break:", data["pysph_dam_break"], flush=True)
-        (HERE / "benchmark.json").write_text(json.dumps(data, indent=2))
         return
     if args.strip_only:
         data = json.loads((HERE / "benchmark.json").read_text())
@@ -424,11 +406,11 @@ def main(argv=None):
     sizes = QUICK if args.quick else SIZES
     data = dict(device=device_info(), steps=args.steps, throughput={})
     for name, levels in sizes.items():
-        data["throughput"][name] = _levels(name, levels, args.steps)
+        for pc in PRECONDITIONERS:
+            sized = [dict(kw, preconditioner=pc) for kw in levels]
+            data["throughput"][f"{name} ({pc})"] = _levels(name, sized, args.steps)
     if not args.quick:
         data["strip"] = dict(device=data["device"], rows=_levels("shock_tube", STRIP, args.steps))
-        data["pysph_dam_break"] = _subprocess(["--pysph"])
-        print("PySPH-like dam break:", data["pysph_dam_break"], flush=True)
     stem = "benchmark_quick" if args.quick else "benchmark"
     (HERE / f"{stem}.json").write_text(json.dumps(data, indent=2))
     plot(data, HERE / f"{stem}.png")

@@ -23,7 +23,7 @@ from jax_md import partition
 
 from .caches import BoundedCache
 
-__all__ = ["Domain", "NeighborSearch", "Pairs", "build_pairs"]
+__all__ = ["Domain", "NeighborSearch", "Pairs", "build_pairs", "slot_sum"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -217,10 +217,6 @@ _FN_CACHE = BoundedCache(maxsize=64)
 PAD_MIN_PARTICLES = 2048
 _CELL_FN_CACHE = BoundedCache(maxsize=64)
 
-#: particle count above which a box with a side under three cells is searched on the padded
-#: ``NeighborSearch.search_box`` (a cell list) instead of by all pairs
-PAD_MIN_PARTICLES = 2048
-
 
 def _as_int32(idx):
     return idx.astype(jnp.int32)
@@ -273,6 +269,32 @@ class Pairs:
         """``(rij, r2)`` after every particle moved by ``dt * velocity`` (same slots)."""
         rij = self.rij + dt * (self.gather(velocity) - velocity[:, None, :])
         return rij, jnp.sum(rij * rij, axis=-1)
+
+
+#: the most neighbour slots one reduction of :func:`slot_sum` sums at once
+SLOT_BLOCK = 32
+
+
+def slot_sum(a, axis=1):
+    """``sum_j a_ij`` over the neighbour-slot axis ``axis`` of ``a`` (``(N, K, ...)``), in
+    blocks of at most :data:`SLOT_BLOCK` slots: the same sum as ``jnp.sum(a, axis)`` up to the
+    order of the additions.
+
+    XLA's CPU backend rewrites a reduction over more than 32 elements into a windowed pass of
+    its own, which first writes every summand to memory; a sum over at most 32 slots fuses
+    with the arithmetic that produces its summands. The pressure matrix-vector product, which
+    runs in every CG iteration, uses it: at 59 slots it is 2.1x faster
+    (``docs/performance.md``). Elsewhere the step keeps ``jnp.sum``, since the blocks lengthen
+    the program and its compile by 15-25% for about a tenth of a step.
+    """
+    k = a.shape[axis]
+    if k <= SLOT_BLOCK:
+        return jnp.sum(a, axis=axis)
+    out = None
+    for s in range(0, k, SLOT_BLOCK):
+        part = jnp.sum(jax.lax.slice_in_dim(a, s, min(s + SLOT_BLOCK, k), axis=axis), axis=axis)
+        out = part if out is None else out + part
+    return out
 
 
 def build_pairs(position, idx, domain: Domain) -> Pairs:

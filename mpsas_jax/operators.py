@@ -93,7 +93,7 @@ def unit(v):
 
 def number_density(w):
     """``n_i = sum_j w_ij``."""
-    return jnp.sum(w, axis=-1)
+    return jnp.sum(w, axis=1)
 
 
 def correction_matrix(pairs: Pairs, w, n0):
@@ -127,7 +127,7 @@ def corrected_gradient(pairs: Pairs, w, phi, n0):
     B = correction_matrix(pairs, w, n0)
     c = pair_coefficients(pairs, w) * (pairs.gather(phi) - phi[:, None])
     v = jnp.sum(c[..., None] * pairs.rij, axis=1)
-    return jnp.einsum("nde,ne->nd", B, v)
+    return jnp.sum(B * v[:, None, :], axis=-1)
 
 
 def central_scales(pairs: Pairs, B):
@@ -182,7 +182,7 @@ class PairGeometry:
         phi_hat = phi
         if stabilise:
             big = jnp.asarray(jnp.inf, phi.dtype)
-            phi_hat = jnp.minimum(phi, jnp.min(jnp.where(self.active, phi_j, big), axis=-1))
+            phi_hat = jnp.minimum(phi, jnp.min(jnp.where(self.active, phi_j, big), axis=1))
         return jnp.sum((phi_j - phi_hat[:, None])[..., None] * self.g_i, axis=1)
 
     def symmetric_gradient(self, phi):

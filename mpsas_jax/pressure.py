@@ -29,6 +29,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .neighbors import slot_sum
+
 __all__ = ["PressureSystem", "solve", "pcg", "assemble_dense"]
 
 
@@ -53,13 +55,13 @@ class PressureSystem:
 
     def matvec(self, x):
         xa = x * self.active
-        csum = jnp.sum(self.coupling, axis=-1)
-        off = jnp.sum(self.coupling * xa[self.j], axis=-1)
+        csum = slot_sum(self.coupling)
+        off = slot_sum(self.coupling * xa[self.j])
         ax = csum * x - off + self.kappa * x
         return self.active * ax + (1.0 - self.active) * x
 
     def diagonal(self):
-        d = jnp.sum(self.coupling, axis=-1) + self.kappa
+        d = slot_sum(self.coupling) + self.kappa
         return self.active * d + (1.0 - self.active)
 
 

@@ -161,8 +161,11 @@ def test_vmapped_multigrid_solves_equal_single_ones():
     batched = jax.jit(jax.vmap(one))(rhs)
     for k in range(2):
         # the same iterations batched: only the order of the reductions differs, so the two
-        # are round-off apart (amplified over the iterations)
-        np.testing.assert_allclose(batched[k], one(rhs[k]), rtol=1e-10, atol=1e-12)
+        # are round-off apart, amplified over the 33 iterations: measured 2.6e-13 of the
+        # largest |x| (bound 1.5x that)
+        single = np.asarray(one(rhs[k]))
+        gap = np.abs(np.asarray(batched[k]) - single).max()
+        assert gap <= 4e-13 * np.abs(single).max(), gap / np.abs(single).max()
 
 
 def test_dam_break_with_multigrid_runs_as_with_jacobi():

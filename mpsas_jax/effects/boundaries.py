@@ -31,8 +31,8 @@ class FreeSurface(Effect):
     def flags(self, config, w_n, kind):
         """``(N,)`` bool surface mask from the density-radius weights ``w_n`` ``(N, K)``."""
         n_count0 = lattice_constants(config.dim, config.re_density, config.hexagonal)[2]
-        low_n = jnp.sum(w_n, axis=-1) < self.beta * config.n0
-        low_count = jnp.sum(w_n > 0, axis=-1) < self.count_ratio * n_count0
+        low_n = jnp.sum(w_n, axis=1) < self.beta * config.n0
+        low_count = jnp.sum(w_n > 0, axis=1) < self.count_ratio * n_count0
         return (low_n | low_count) & (kind != DUMMY)
 
     def dirichlet(self, ctx):
@@ -111,7 +111,7 @@ class Walls(Effect):
                 jnp.where(ctx.pairs.gather(ctx.fixed), wet[:, None], 1.0),
             )
             coupling = coupling * keep
-        solid = solid * jnp.where(ctx.fixed, jnp.sum(coupling, -1) > 0, True)
+        solid = solid * jnp.where(ctx.fixed, jnp.sum(coupling, axis=1) > 0, True)
         return coupling, solid
 
     def source_divergence(self, ctx, u):
@@ -136,12 +136,12 @@ class Walls(Effect):
         fixed neighbours (into the fluid, for a wall particle)."""
         fixed_j = ctx.pairs.gather(ctx.fixed.astype(ctx.w_n.dtype))
         wf = ctx.w_n * fixed_j
-        nw = -jnp.einsum("nk,nkd->nd", wf, ctx.pairs.rij)
+        nw = -jnp.sum(wf[..., None] * ctx.pairs.rij, axis=1)
         # a particle deep in a wall has fixed neighbours all round: its sum cancels to
         # round-off, and the direction of that remainder is noise (it changed with the
         # summation order between two compilations of the same step). Such a particle has no
         # normal (0), so its row carries the hydrostatic head only.
-        scale = jnp.sum(wf * jnp.sqrt(ctx.pairs.r2), -1)
+        scale = jnp.sum(wf * jnp.sqrt(ctx.pairs.r2), axis=1)
         has_normal = ops.safe_norm(nw) > 1e-6 * scale
         return jnp.where(has_normal[:, None], ops.unit(nw), 0.0)
 
@@ -154,10 +154,10 @@ class Walls(Effect):
         g = _body_acceleration(ctx, coupling.dtype)
         nw = self.normals(ctx)
         # x_w - x_f = -rij for wall row w and fluid neighbour f
-        hydro = -jnp.einsum("nkd,d->nk", pairs.rij, g)
-        extra = jnp.einsum("nkd,nd->nk", pairs.gather(ctx.u_star) / ctx.dt - g, nw)
-        normal_gap = -jnp.einsum("nkd,nd->nk", pairs.rij, nw)
-        head = jnp.sum(coupling * (hydro + extra * normal_gap), -1)
+        hydro = -jnp.sum(pairs.rij * g, -1)
+        extra = jnp.sum((pairs.gather(ctx.u_star) / ctx.dt - g) * nw[:, None, :], -1)
+        normal_gap = -jnp.sum(pairs.rij * nw[:, None, :], -1)
+        head = jnp.sum(coupling * (hydro + extra * normal_gap), axis=1)
         return ctx.fixed, kappa * p_star + head
 
 

@@ -114,12 +114,12 @@ class ArtificialViscosity(Effect):
         return q * ctx.pair_factor * ops.pair_coefficients(ctx.pairs, w)
 
     def acceleration(self, ctx):
-        return -jnp.einsum("nk,nkd->nd", ctx.prepared[self], ctx.pair_vectors)
+        return -jnp.sum(ctx.prepared[self][..., None] * ctx.pair_vectors, axis=1)
 
     def heating(self, ctx):
         qc, g = ctx.prepared[self], ctx.pair_vectors
         vij = ctx.u_mid[:, None, :] - ctx.pairs.gather(ctx.u_mid)  # (u_i - u_j)_mid
-        return 0.5 * jnp.sum(qc * jnp.sum(vij * g, -1), -1)
+        return 0.5 * jnp.sum(qc * jnp.sum(vij * g, -1), axis=1)
 
     def update_state(self, ctx, new):
         if self.switch is None:

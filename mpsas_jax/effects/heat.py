@@ -43,7 +43,7 @@ class ArtificialConductivity(Effect):
         v = jnp.sqrt(jnp.where(dp > 0, dp, 1.0) / rho_bar) * (dp > 0)
         de = pairs.gather(st.energy) - st.energy[:, None]
         coef = ops.pair_coefficients(pairs, w) * ctx.pair_factor
-        return 0.5 * ctx.params.av_conductivity * jnp.sum(coef * v * de * rhat_g, -1)
+        return 0.5 * ctx.params.av_conductivity * jnp.sum(coef * v * de * rhat_g, axis=1)
 
 
 @dataclasses.dataclass(frozen=True)

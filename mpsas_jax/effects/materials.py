@@ -114,7 +114,7 @@ class IdealGas(Material):
         if self.continuity:
             return ctx.state.density
         l0d = ctx.config.l0**ctx.config.dim
-        return jnp.sum(ctx.w_n * ctx.pairs.gather(ctx.state.mass), -1) / (ctx.config.n0 * l0d)
+        return jnp.sum(ctx.w_n * ctx.pairs.gather(ctx.state.mass), axis=1) / (ctx.config.n0 * l0d)
 
     def specific_pressure(self, ctx):
         return (ctx.params.gamma - 1.0) * ctx.state.energy
@@ -183,9 +183,9 @@ class IdealGas(Material):
         gm1 = ctx.params.gamma - 1.0
         w = ctx.w_r * ctx.pairs.gather(ctx.moving.astype(rho.dtype))
         big_p = gm1 * rho * energy
-        den = jnp.sum(w, -1)
+        den = jnp.sum(w, axis=1)
         ok = ctx.fixed & (den > 0)
-        p_w = jnp.sum(w * ctx.pairs.gather(big_p), -1) / jnp.where(ok, den, 1.0)
+        p_w = jnp.sum(w * ctx.pairs.gather(big_p), axis=1) / jnp.where(ok, den, 1.0)
         return jnp.where(ok, p_w / (gm1 * rho), energy)
 
 
@@ -267,7 +267,7 @@ class Liquid(Material):
         else:
             _, r2 = ctx.pairs.advanced(ctx.u_star, ctx.dt)
             w_star = jnp.where(ctx.pairs.valid, weight(r2, c.re_density * c.l0), 0.0)
-            n_star = jnp.sum(w_star, -1)
+            n_star = jnp.sum(w_star, axis=1)
         refs = [e.number_density_reference(ctx) for e in c.effects]
         n_ref = next((r for r in refs if r is not None), c.n0)
         source = ctx.params.relaxation * (n_star - n_ref) / (c.n0 * ctx.dt**2)
@@ -292,7 +292,7 @@ class Liquid(Material):
         geometry = ops.PairGeometry.of(pairs, w, ctx.config.n0, scale=ops.central_scales(pairs, B))
         p_j = pairs.gather(p_new)
         near = (w > 0) & pairs.gather(ctx.moving)
-        p_hat = jnp.minimum(p_new, jnp.min(jnp.where(near, p_j, jnp.inf), axis=-1))
+        p_hat = jnp.minimum(p_new, jnp.min(jnp.where(near, p_j, jnp.inf), axis=1))
         grad_p = jnp.sum((p_j - p_hat[:, None])[..., None] * geometry.g_i, axis=1)
         return u_star - ctx.dt * grad_p
 

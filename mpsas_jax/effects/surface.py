@@ -55,8 +55,8 @@ class ExtrapolatedSurface(Effect):
         phi_t, depth_t, n_t, phi_mid, depth_0 = self._table(c)
         full = 2 * c.dim / c.lam
         coef = (full / c.n0_laplacian) * ctx.w_l
-        phi = 1.0 - jnp.sum(coef, -1) / full
-        moment = -jnp.einsum("nk,nkd->nd", coef, ctx.pairs.rij)
+        phi = 1.0 - jnp.sum(coef, axis=1) / full
+        moment = -jnp.sum(coef[..., None] * ctx.pairs.rij, axis=1)
         phi_t, depth_t, n_t = (jnp.asarray(v, phi.dtype) for v in (phi_t, depth_t, n_t))
         depth = jnp.interp(phi, phi_t, depth_t) * c.l0
         n_ref = jnp.interp(phi, phi_t, n_t) * c.n0
@@ -66,7 +66,7 @@ class ExtrapolatedSurface(Effect):
         p_s = jnp.where(surface, depth_0 * c.l0 * jnp.maximum(0.0, -normal_gradient), 0.0)
         inner = ctx.moving & ~surface
         robin = jnp.where(inner, ops.safe_norm(moment) / jnp.where(inner, depth, 1.0), 0.0)
-        carried = jnp.where(ctx.moving, jnp.sum(coef * ctx.pairs.gather(p_s), -1), 0.0)
+        carried = jnp.where(ctx.moving, jnp.sum(coef * ctx.pairs.gather(p_s), axis=1), 0.0)
         return robin, surface, p_s, n_ref, carried
 
     def dirichlet(self, ctx):
