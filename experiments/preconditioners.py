@@ -11,7 +11,7 @@
   (the validation measure), the largest difference of the front from the 1e-8 run's, the CG
   iterations per step and the wall time.
 
-Writes ``preconditioners.json`` and ``preconditioners.png`` next to this file (about 20
+Writes ``preconditioners.json`` and ``preconditioners.png`` next to this file (about 5
 minutes on the 2-core Xeon)::
 
     python experiments/preconditioners.py

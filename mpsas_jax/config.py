@@ -38,13 +38,17 @@ class Config:
         is the derivative of that run; on, it is the derivative of the scheme at the run's
         step sizes held fixed (cheaper to reason about, not the run's derivative).
       viscous_number: ``dt <= viscous_number * l0^2 / nu`` when viscosity is on.
-      cg_tol: relative residual at which CG stops (None: 1e-8 in float64, 1e-5 in float32).
+      cg_tol: relative residual at which CG stops: one number for every dtype, or a pair
+        ``(float64, float32)`` (None: ``(1e-8, 1e-5)``). ``scenes.dam_break`` sets
+        ``(1e-6, 1e-5)``: its front is the same as at 1e-8 within the measure's jitter, at
+        18-24% fewer iterations (``docs/performance.md``).
       cg_maxiter: CG iteration cap; a solve that ends above ``cg_check * cg_tol`` is reported.
       cg_check: factor on ``cg_tol`` above which a solve counts as not converged.
       preconditioner: CG's preconditioner, built every step from the pressure system
         (:mod:`mpsas_jax.multigrid`): :class:`~mpsas_jax.multigrid.Jacobi`,
         :class:`~mpsas_jax.multigrid.Multigrid`, or :class:`~mpsas_jax.multigrid.Automatic`
-        (default: multigrid above 8,000 particles, where it is faster; ``docs/performance.md``).
+        (default: multigrid above 8,000 particles of liquid, where it is faster; Jacobi for a
+        gas at every size; ``docs/performance.md``).
       skin: Verlet skin of the neighbour list, in ``l0``.
       hexagonal: the scene starts on a hexagonal lattice (2D), so ``n0``, ``lambda`` and the
         free-surface neighbour count are measured on that lattice
@@ -90,8 +94,19 @@ class Config:
                 object.__setattr__(self, f.name, int(v))
         if self.dim not in (2, 3):
             raise ValueError(f"Config.dim must be 2 or 3, got {self.dim}")
-        if self.cg_tol is not None and not self.cg_tol > 0:
-            raise ValueError(f"Config.cg_tol must be > 0 or None, got {self.cg_tol!r}")
+        tols = self.cg_tol if isinstance(self.cg_tol, (tuple, list)) else (self.cg_tol,)
+        positive = all(
+            isinstance(v, (int, float, np.floating)) and not isinstance(v, bool) and v > 0
+            for v in tols
+        )
+        pair = isinstance(self.cg_tol, (tuple, list))
+        if self.cg_tol is not None and not (positive and (len(tols) == 2 or not pair)):
+            raise ValueError(
+                "Config.cg_tol must be a number > 0, a pair (float64, float32) of them, or None,"
+                f" got {self.cg_tol!r}"
+            )
+        if pair:
+            object.__setattr__(self, "cg_tol", tuple(float(v) for v in self.cg_tol))
         for name in ("l0", "re_density", "re_laplacian", "cfl", "dt_max"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and v > 0):
@@ -119,13 +134,22 @@ class Config:
         if dup:
             raise ValueError(f"Config.effects lists {dup} more than once")
 
+    @property
+    def pressure_preconditioner(self):
+        """The preconditioner the step builds: ``preconditioner``, resolved for the material
+        where it offers ``for_material`` (:class:`~mpsas_jax.multigrid.Automatic` keeps
+        Jacobi for a gas at every size)."""
+        choose = getattr(self.preconditioner, "for_material", None)
+        return self.preconditioner if choose is None else choose(self.material)
+
     def tolerance(self, dtype) -> float:
-        """CG relative tolerance for a run in ``dtype``."""
+        """CG relative tolerance for a run in ``dtype`` (``cg_tol``'s entry for it)."""
         import numpy as np
 
-        if self.cg_tol is not None:
-            return float(self.cg_tol)
-        return 1e-8 if np.dtype(dtype).itemsize >= 8 else 1e-5
+        tol = (1e-8, 1e-5) if self.cg_tol is None else self.cg_tol
+        if not isinstance(tol, tuple):
+            return float(tol)
+        return tol[0] if np.dtype(dtype).itemsize >= 8 else tol[1]
 
     def replace(self, **changes) -> Config:
         return dataclasses.replace(self, **changes)

@@ -315,10 +315,18 @@ class Multigrid:
 
 @dataclasses.dataclass(frozen=True)
 class Automatic:
-    """:class:`Multigrid` for systems of more than ``threshold`` rows, :class:`Jacobi` below."""
+    """:class:`Multigrid` for systems of more than ``threshold`` rows, :class:`Jacobi` below;
+    Jacobi at every size for a material whose system multigrid does not pay for (the gas:
+    :meth:`for_material`, which ``Config.pressure_preconditioner`` applies)."""
 
     threshold: int = 8000
     multigrid: Multigrid = Multigrid()
+
+    def for_material(self, material):
+        """The preconditioner for a scene of ``material``: :class:`Jacobi` where multigrid
+        does not pay at any size (``Material.multigrid_pays`` False: the gas, whose system
+        is dominated by its Helmholtz diagonal), else this rule."""
+        return self if getattr(material, "multigrid_pays", True) else Jacobi()
 
     def build(self, system, position, domain, l0, radius):
         chosen = self.multigrid if system.rhs.shape[0] > self.threshold else Jacobi()

@@ -370,7 +370,7 @@ def make_step(config: Config, domain: Domain, traced: bool = False):
         ctx, a = _predict(ctx)
         with jax.named_scope("pressure_solve"):
             system, dirichlet, active = _pressure_system(ctx)
-            precond = config.preconditioner.build(
+            precond = config.pressure_preconditioner.build(
                 system, state.position, domain, config.l0, config.re_laplacian
             )
             p_new, residual, iterations = solve(

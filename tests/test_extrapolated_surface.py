@@ -164,8 +164,8 @@ def test_the_last_steps_of_a_run_leave_a_resting_layer_at_rest(steady):
 def test_dam_break_pressure_is_smooth_with_the_extrapolated_surface():
     """The default dam break (resolution 20) with the extrapolated surface to ``T = 1``: the
     pressure noise (the RMS over the fluid of each particle's pressure minus the mean of its
-    fluid neighbours within 2.1 l0) is at most 0.045 rho g a. Measured 0.0396 (0.106 with the
-    flagged surface); the bound is the target the method is held to, 1.14x the measure."""
+    fluid neighbours within 2.1 l0) is at most 0.045 rho g a. Measured 0.0400 (0.106 with the
+    flagged surface, CG to 1e-8); the bound is the target the method is held to, 1.13x the measure."""
     scene = m.scenes.dam_break(surface="extrapolated")
     ref = scene.reference
     tau = 1.0 / np.sqrt(2 * ref.g / ref.a)

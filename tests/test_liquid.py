@@ -184,12 +184,13 @@ def test_dam_break_front_follows_martin_moyce():
         f"{fe['front_deviation_connected']:.4f}) over {len(fe['points'])} points"
     )
     assert len(fe["points"]) >= 8
-    # measured 0.1025 (connected water 0.0928), the front ahead of the experiment; 10% above.
+    # measured 0.1009 (connected water 0.0943; 0.1025 and 0.0928 with CG to 1e-8 instead of
+    # the scene's 1e-6), the front ahead of the experiment; 10% above.
     # The farthest particle sets the front, so the figure carries single-particle noise: the
     # same run with the density error added on top of the carried pressure (a change of
     # 1/(c dt)^2 weight) gives 0.0988 to T = 2.8, against 0.112 to T = 2.8 for this one
     # (experiments/finite_sound_speed.json)
-    assert fe["front_deviation"] <= 0.113
+    assert fe["front_deviation"] <= 0.111
     assert r.stats["cg_residual_max"] <= scene.config.cg_check * scene.config.tolerance(np.float64)
 
 

@@ -172,6 +172,8 @@ def test_dam_break_with_multigrid_runs_as_with_jacobi():
     """The dam break at resolution 20 to t = 0.05 s with either preconditioner: the same run
     within the CG tolerance's reach."""
     sc = m.scenes.dam_break(resolution=20)
+    # the solvers compared, not the scene's looser default: both solves to 1e-8
+    sc = dataclasses.replace(sc, config=sc.config.replace(cg_tol=1e-8))
     runs = {}
     for name, pc in (("mg", sc.config.preconditioner.multigrid), ("jacobi", Jacobi())):
         s = dataclasses.replace(sc, config=sc.config.replace(preconditioner=pc))
@@ -195,6 +197,13 @@ def test_automatic_choice_and_bad_settings():
     for threshold, expected in ((n - 1, SMALL), (n, Jacobi())):
         chosen = applied(system, x, Automatic(threshold=threshold, multigrid=SMALL))
         np.testing.assert_array_equal(chosen, applied(system, x, expected))
+    # the gas keeps Jacobi at every size (its Helmholtz diagonal dominates: 2-3 Jacobi
+    # iterations against 4-5 of multigrid, experiments/benchmark.json); the liquid follows
+    # the size rule
+    gas, liquid = m.scenes.shock_tube(resolution=25).config, m.scenes.hydrostatic().config
+    assert gas.pressure_preconditioner == Jacobi()
+    assert liquid.pressure_preconditioner == liquid.preconditioner
+    assert gas.replace(preconditioner=SMALL).pressure_preconditioner == SMALL  # asked for
     with pytest.raises(ValueError, match="cell > 0"):
         Multigrid(cell=0.0)
     with pytest.raises(ValueError, match="damping"):

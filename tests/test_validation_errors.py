@@ -89,3 +89,20 @@ def test_simulate_inputs():
 def test_hydrostatic_lattice_flag_is_checked():
     with pytest.raises(ValueError, match="hexagonal must be True or False, got 1"):
         m.scenes.hydrostatic(hexagonal=1)
+
+
+def test_cg_tolerance_by_dtype():
+    """``Config.cg_tol``: one number for every dtype, a pair ``(float64, float32)``, or None
+    (``(1e-8, 1e-5)``); the dam break's pair is looser in float64 than the resting tank's."""
+    base = m.scenes.hydrostatic().config
+    assert base.tolerance(np.float64) == 1e-8 and base.tolerance(np.float32) == 1e-5
+    one = base.replace(cg_tol=1e-7)
+    assert one.tolerance(np.float64) == one.tolerance(np.float32) == 1e-7
+    pair = base.replace(cg_tol=[1e-6, 2e-5])
+    assert pair.cg_tol == (1e-6, 2e-5)  # stored as a hashable tuple
+    assert pair.tolerance(np.float64) == 1e-6 and pair.tolerance(np.float32) == 2e-5
+    dam = m.scenes.dam_break(resolution=6).config
+    assert dam.tolerance(np.float64) == 1e-6 and dam.tolerance(np.float32) == 1e-5
+    for bad in (0.0, -1e-6, (1e-6,), (1e-6,) * 3, (1e-6, 0.0), "1e-6", True):
+        with pytest.raises(ValueError, match="cg_tol"):
+            base.replace(cg_tol=bad)

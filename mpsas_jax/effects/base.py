@@ -96,6 +96,9 @@ class Material(Effect):
     corrected: bool = False
     #: largest kernel radius the material may use, in ``l0`` (enters the neighbour cutoff)
     cutoff_radius: float = 0.0
+    #: the pressure system is Laplacian-like (small compressibility diagonal), so that a large
+    #: one pays for multigrid (``multigrid.Automatic``); False keeps Jacobi at every size
+    multigrid_pays: ClassVar[bool] = True
 
     def geometry(self, ctx, include=None):
         """The :class:`~mpsas_jax.operators.PairGeometry` of the material's gradient and

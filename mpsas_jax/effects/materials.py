@@ -72,6 +72,10 @@ class IdealGas(Material):
     """
 
     params: ClassVar[Mapping[str, Any]] = MappingProxyType({"gamma": 1.4})
+    #: the Helmholtz diagonal ``1/(dt^2 (gamma-1) p*)`` dominates the gas's pressure system:
+    #: Jacobi-preconditioned CG converges in 2-3 iterations at every size, multigrid needs 4-5
+    #: and each costs more (``experiments/benchmark.json``), so ``Automatic`` keeps Jacobi
+    multigrid_pays: ClassVar[bool] = False
 
     p_floor: float = 1e-10
     e_floor: float = 1e-12

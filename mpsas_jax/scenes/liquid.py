@@ -182,6 +182,13 @@ def _tank_scene(name, *, tank, fluid, dx, hexagonal, config, params, t_end, refe
     )
 
 
+#: the dam break's CG tolerance ``(float64, float32)``: from 1e-8 to 1e-6 the front moves by at
+#: most 1.2% (the jitter of the farthest-particle measure) for 18-24% fewer iterations
+#: (``experiments/preconditioners.json``); the resting tank keeps 1e-8, its speeds of
+#: 1e-8 sqrt(gH) would drown in a looser solve
+DAM_BREAK_CG_TOL = (1e-6, 1e-5)
+
+
 def dam_break(
     column=(0.146, 0.292),
     tank=(0.584, 0.438),
@@ -244,7 +251,7 @@ def dam_break(
     u_ref = np.sqrt(2 * g * h_fluid)
     config = _liquid_config(
         l0, 0.2 * l0 / u_ref, viscosity > 0, hexagonal, surface, corrected_projection
-    )
+    ).replace(cg_tol=DAM_BREAK_CG_TOL)
     check_memory(
         _tank_count(width, height, l0) + int(np.ceil(a * h / l0**2)),
         config,
