@@ -86,8 +86,9 @@ def run_one(scene_name, spec):
         t_end = T_FRONT / math.sqrt(2 * scene.reference.g / a)
     changes = {k: spec[k] for k in ("cfl", "cg_tol") if k in spec}
     if "preconditioner" in spec:
-        mg = scene.config.preconditioner.multigrid
-        changes["preconditioner"] = mg if spec["preconditioner"] == "multigrid" else m.Jacobi()
+        from benchmark import with_preconditioner  # experiments/ is on sys.path
+
+        scene = with_preconditioner(scene, spec["preconditioner"])
     if changes:
         scene = scene.replace(config=scene.config.replace(**changes))
     params = scene.params

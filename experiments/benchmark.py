@@ -153,7 +153,7 @@ def one(scene_name, kwargs, steps):
     precond_name = kwargs.pop("preconditioner", None)
     scene = getattr(m.scenes, scene_name)(**kwargs)
     if precond_name is not None:
-        scene = _with_preconditioner(scene, precond_name)
+        scene = with_preconditioner(scene, precond_name)
     n = int(scene.state.position.shape[0])
     chunk = min(steps, scene.config.chunk_steps)
     t_big = 1e3 * float(scene.t_end)  # never reached: the run is cut by max_steps
@@ -260,9 +260,10 @@ def one(scene_name, kwargs, steps):
     return out
 
 
-def _with_preconditioner(scene, name):
+def with_preconditioner(scene, name):
     """``scene`` whose pressure solve uses ``name``: ``"jacobi"`` or ``"multigrid"`` (the
-    scene's own multigrid settings, those its ``Automatic`` holds)."""
+    scene's own multigrid settings, those its ``Automatic`` holds). The experiments that
+    compare the two preconditioners share it."""
     import dataclasses
 
     from mpsas_jax.multigrid import Automatic, Jacobi, Multigrid

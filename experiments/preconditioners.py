@@ -34,7 +34,8 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from differentiable_benchmark import cpu_name  # noqa: E402  (experiments/ is on sys.path)
+from benchmark import with_preconditioner  # noqa: E402  (experiments/ is on sys.path)
+from differentiable_benchmark import cpu_name  # noqa: E402
 
 import mpsas_jax as m  # noqa: E402
 from mpsas_jax.validation import dam_break_front_errors  # noqa: E402
@@ -45,19 +46,11 @@ SIZES = ((20, 0.1), (40, 0.05), (80, 0.02), (160, 0.002))
 TOLERANCES = (1e-4, 1e-6, 1e-8)
 
 
-def with_preconditioner(scene, preconditioner):
-    return dataclasses.replace(scene, config=scene.config.replace(preconditioner=preconditioner))
-
-
-def preconditioners(scene):
-    return {"jacobi": m.Jacobi(), "multigrid": scene.config.preconditioner.multigrid}
-
-
 def run_size(resolution, t_end):
     base = m.scenes.dam_break(resolution=resolution)
     out = dict(resolution=resolution, particles=base.num_particles, fluid=base.num_fluid)
-    for name, pc in preconditioners(base).items():
-        r = m.simulate(with_preconditioner(base, pc), t_end, progress=False)
+    for name in ("jacobi", "multigrid"):
+        r = m.simulate(with_preconditioner(base, name), t_end, progress=False)
         st = r.stats
         out[name] = dict(
             steps=int(st["steps"]),

@@ -26,7 +26,6 @@ the script says how to install it and runs the project's half only.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import shutil
@@ -45,7 +44,8 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from differentiable_benchmark import cpu_name  # noqa: E402  (experiments/ is on sys.path)
+from benchmark import with_preconditioner  # noqa: E402  (experiments/ is on sys.path)
+from differentiable_benchmark import cpu_name  # noqa: E402
 
 import mpsas_jax as m  # noqa: E402
 from mpsas_jax import validation as val  # noqa: E402
@@ -154,8 +154,7 @@ def _cli(python):
 def project_half(resolution, preconditioner):
     scene = m.scenes.dam_break(column=(1.0, 2.0), tank=(4.0, 4.0), resolution=resolution)
     default = scene.config.preconditioner
-    chosen = default.multigrid if preconditioner == "multigrid" else m.Jacobi()
-    scene = dataclasses.replace(scene, config=scene.config.replace(preconditioner=chosen))
+    scene = with_preconditioner(scene, preconditioner)
     out = dict(
         resolution=resolution,
         spacing_m=scene.config.l0,
