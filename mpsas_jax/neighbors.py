@@ -283,8 +283,8 @@ def slot_sum(a, axis=1):
     XLA's CPU backend rewrites a reduction over more than 32 elements into a windowed pass of
     its own, which first writes every summand to memory; a sum over at most 32 slots fuses
     with the arithmetic that produces its summands. The pressure matrix-vector product, which
-    runs in every CG iteration, uses it: at 59 slots it is 2.1x faster
-    (``docs/performance.md``). Elsewhere the step keeps ``jnp.sum``, since the blocks lengthen
+    runs in every CG iteration, uses it: at 59 slots it is 2.2-2.3x faster
+    (``experiments/slot_sum.py``). Elsewhere the step keeps ``jnp.sum``, since the blocks lengthen
     the program and its compile by 15-25% for about a tenth of a step.
     """
     k = a.shape[axis]
