@@ -30,7 +30,11 @@ What is measured, per scene, size and preconditioner (``jacobi``: ``multigrid.Ja
   1600 particles along the tube (N from 1.3k to 19k): a strip thinner than three neighbour
   cells, whose rebuild cost per particle shows that the neighbour search stays linear in N.
 * ``peak_rss_mb`` (the subprocess's maximum resident set) and XLA's own memory analysis of
-  the compiled chunk.
+  the compiled chunk, beside ``resources.estimate_bytes`` (``estimate_mb``).
+* ``three_d`` (``--three-d-only`` reruns it alone): the dam break in 3D
+  (``dim=3, periodic_span=True``) and in 2D at the same resolutions 8, 10 and 12 (the same
+  particles across the column): the cost per particle-step of each, their ratio, and the
+  neighbour slots per particle.
 
 PySPH's dam break side by side with the project's is ``pysph_comparison.py``.
 """
@@ -70,6 +74,8 @@ PRECONDITIONERS = ("jacobi", "multigrid")
 # the default 12-row Sod strip, lengthened only: thinner than three neighbour cells across, so
 # the search pads its box (NeighborSearch.search_box); the cost per particle-step must stay flat
 STRIP = [dict(resolution=r) for r in (100, 200, 400, 800, 1600)]
+# the dam break in 2D and 3D at the same particles across the column
+THREE_D = [8, 10, 12]
 
 
 def device_info():
@@ -146,6 +152,7 @@ def one(scene_name, kwargs, steps):
     from mpsas_jax.driver import compiled_chunk
     from mpsas_jax.neighbors import build_pairs
     from mpsas_jax.pressure import PressureSystem
+    from mpsas_jax.resources import estimate_bytes
     from mpsas_jax.rollout import neighbor_search
     from mpsas_jax.step import make_step
 
@@ -204,7 +211,9 @@ def one(scene_name, kwargs, steps):
     its = int(step(state, nbrs.idx, scene.params, dt)[1].cg_iterations)
     # the step with one CG iteration; the other its - 1 iterations cost t_step - t_step1
     per_it = max(t_step - t_step1, 0.0) / max(its - 1, 1)
-    moved = state.position + jnp.asarray([search.skin, 0.0], state.position.dtype)
+    shift = np.zeros(config.dim)
+    shift[0] = search.skin
+    moved = state.position + jnp.asarray(shift, state.position.dtype)
     # a list whose reference positions lie one skin away: the update must rebuild it
     stale = nbrs.set(reference_position=moved)
     rebuild = jax.jit(search.update)
@@ -257,6 +266,7 @@ def one(scene_name, kwargs, steps):
         fraction_of_copy_bandwidth=bytes_mv / t_mv / bw,
     )
     out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    out["estimate_mb"] = estimate_bytes(n, config) / 2**20
     return out
 
 
@@ -308,6 +318,44 @@ def _levels(name, levels, steps):
     return rows
 
 
+def three_d(steps):
+    """The dam break in 3D (periodic span) and 2D at each resolution of :data:`THREE_D`."""
+    rows = []
+    for res in THREE_D:
+        pair = {}
+        for dim, kw in ((2, {}), (3, dict(dim=3, periodic_span=True))):
+            pair[f"{dim}d"] = _levels("dam_break", [dict(resolution=res, **kw)], steps)[0]
+        ok = all("error" not in r for r in pair.values())
+        us = {k: 1e6 * r["wall_s"] / (r["steps"] * r["num_particles"]) for k, r in pair.items()}
+        rows.append(
+            dict(
+                resolution=res,
+                **pair,
+                us_per_particle_step=us if ok else None,
+                cost_ratio_3d_over_2d=us["3d"] / us["2d"] if ok else None,
+                slots_ratio_3d_over_2d=(
+                    pair["3d"]["neighbor_capacity"] / pair["2d"]["neighbor_capacity"]
+                    if ok
+                    else None
+                ),
+            )
+        )
+    return rows
+
+
+def _three_d_panel(ax, rows):
+    rows = [r for r in rows if r["cost_ratio_3d_over_2d"] is not None]
+    res = [r["resolution"] for r in rows]
+    for key, label in (("2d", "2D"), ("3d", "3D (periodic span)")):
+        ax.plot(res, [r["us_per_particle_step"][key] for r in rows], "o-", label=label)
+    ax.set(
+        xlabel="dam-break resolution (particles across the column)",
+        ylabel="µs per particle-step",
+        title="dam break: 3D against 2D",
+        ylim=(0, None),
+    )
+
+
 def _strip_panel(ax, strip):
     """µs per particle-step of the 12-row strip against the particles along the tube."""
     rows = [r for r in strip["rows"] if "error" not in r]
@@ -338,7 +386,7 @@ def plot(data, path):
     import matplotlib.pyplot as plt
     from matplotlib.ticker import NullFormatter
 
-    fig, axes = plt.subplots(1, 5, figsize=(25, 4.2))
+    fig, axes = plt.subplots(1, 6, figsize=(30, 4.2))
     for name, rows in data["throughput"].items():
         rows = [r for r in rows if "error" not in r]
         n = [r["num_particles"] for r in rows]
@@ -371,6 +419,10 @@ def plot(data, path):
         _strip_panel(axes[4], data["strip"])
     else:
         axes[4].set_visible(False)
+    if "three_d" in data:
+        _three_d_panel(axes[5], data["three_d"]["rows"])
+    else:
+        axes[5].set_visible(False)
     for ax in axes:
         ax.xaxis.set_minor_formatter(NullFormatter())
         ax.yaxis.set_minor_formatter(NullFormatter())
@@ -391,12 +443,23 @@ def main(argv=None):
         action="store_true",
         help="rerun only the 12-row shock-tube strip (100 to 1600 along the tube) into the JSON",
     )
+    ap.add_argument(
+        "--three-d-only",
+        action="store_true",
+        help="rerun only the 3D-against-2D dam break into the JSON",
+    )
     args = ap.parse_args(argv)
     if args.one:
         print(json.dumps(one(args.one[0], json.loads(args.one[1]), args.steps)))
         return
     if args.plot_only:
         plot(json.loads((HERE / "benchmark.json").read_text()), HERE / "benchmark.png")
+        return
+    if args.three_d_only:
+        data = json.loads((HERE / "benchmark.json").read_text())
+        data["three_d"] = dict(device=device_info(), rows=three_d(args.steps))
+        (HERE / "benchmark.json").write_text(json.dumps(data, indent=2))
+        plot(data, HERE / "benchmark.png")
         return
     if args.strip_only:
         data = json.loads((HERE / "benchmark.json").read_text())
@@ -412,6 +475,7 @@ def main(argv=None):
             data["throughput"][f"{name} ({pc})"] = _levels(name, sized, args.steps)
     if not args.quick:
         data["strip"] = dict(device=data["device"], rows=_levels("shock_tube", STRIP, args.steps))
+        data["three_d"] = dict(device=data["device"], rows=three_d(args.steps))
     stem = "benchmark_quick" if args.quick else "benchmark"
     (HERE / f"{stem}.json").write_text(json.dumps(data, indent=2))
     plot(data, HERE / f"{stem}.png")

@@ -150,6 +150,10 @@ def _pictures(scene, result, out: Path) -> list[str]:
         fig.tight_layout()
         fig.savefig(out / "snapshots.png", dpi=100)
         files.append("snapshots.png")
+        if scene.config.dim == 3:
+            fig = plot.scatter3d(frames[-1], "pressure", vmin=0, vmax=vmax)
+            fig.savefig(out / "scatter3d.png", dpi=100)
+            files.append("scatter3d.png")
         if isinstance(ref, DamBreakReference):
             times = [f.time for f in frames]
             fronts = [val.dam_break_front(f, scene) for f in frames]

@@ -50,9 +50,10 @@ class Config:
         (default: multigrid above 8,000 particles of liquid, where it is faster; Jacobi for a
         gas at every size; ``docs/performance.md``).
       skin: Verlet skin of the neighbour list, in ``l0``.
-      hexagonal: the scene starts on a hexagonal lattice (2D), so ``n0``, ``lambda`` and the
-        free-surface neighbour count are measured on that lattice
-        (:func:`mpsas_jax.kernel.lattice_constants`); ``l0`` is then ``sqrt(dx dy)``.
+      hexagonal: the scene starts on the close-packed lattice (hexagonal in 2D, face-centred
+        cubic in 3D), so ``n0``, ``lambda`` and the free-surface neighbour count are measured on
+        that lattice (:func:`mpsas_jax.kernel.lattice_constants`); ``l0`` is the side of the
+        square (cube) of the same particle volume: ``sqrt(dx dy)`` in 2D.
       capacity_multiplier: spare neighbour-buffer capacity at allocation.
       chunk_steps: steps per compiled chunk between host checks (overflow, NaN, progress).
       min_spacing: at the start of a run, two particles closer than ``min_spacing * l0`` are

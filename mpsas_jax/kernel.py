@@ -91,6 +91,38 @@ def _wendland_sum(dim: int, re_over_l0: float) -> float:
     return float(np.sum(q * q * (1.0 - q) ** 3))
 
 
+#: the close-packed 3D lattice's plane spacing in units of ``l0``: face-centred cubic points
+#: ``h (i, j, k)`` with ``i + j + k`` even have ``2 h^3`` of volume each, so ``l0 = 2^(1/3) h``
+FCC_SPACING = 2.0 ** (-1.0 / 3.0)
+
+
+def lattice_points(dim: int, hexagonal: bool, m: int):
+    """Points ``(M, dim)`` of a perfect lattice of unit ``l0`` around a lattice point at the
+    origin, ``m`` rows (planes) each way.
+
+    ``hexagonal=False``: the square (cubic) lattice of spacing ``l0``. ``hexagonal=True``, the
+    close-packed lattice of the same particle volume: in 2D the hexagonal (triangular) one, rows
+    ``dy = dx sqrt(3)/2`` apart, every other row shifted by ``dx/2``, ``dx = (4/3)^(1/4) l0``;
+    in 3D the face-centred cubic one, ``h (i, j, k)`` with ``i + j + k`` even and
+    ``h = 2^(-1/3) l0`` (:data:`FCC_SPACING`; 12 nearest neighbours at ``sqrt(2) h = 1.1225
+    l0``).
+    """
+    if dim not in (1, 2, 3):
+        raise ValueError(f"dim must be 1, 2 or 3, got {dim}")
+    if hexagonal and dim == 1:
+        raise ValueError("a close-packed (hexagonal) lattice needs dim=2 or 3, got dim=1")
+    idx = np.arange(-m, m + 1)
+    grid = np.stack(np.meshgrid(*[idx] * dim, indexing="ij"), -1).reshape(-1, dim)
+    if not hexagonal:
+        return grid.astype(np.float64)
+    if dim == 2:
+        dx = (4.0 / 3.0) ** 0.25
+        ii, jj = grid[:, 0], grid[:, 1]
+        return np.stack([(ii + 0.5 * (jj % 2)) * dx, jj * dx * np.sqrt(3.0) / 2.0], -1)
+    keep = grid.sum(-1) % 2 == 0
+    return grid[keep].astype(np.float64) * FCC_SPACING
+
+
 @functools.lru_cache(maxsize=64)
 def lattice_constants(
     dim: int, re_over_l0: float, hexagonal: bool = False
@@ -100,27 +132,16 @@ def lattice_constants(
     Example (``docs/method.md``, lattice constants): ``lattice_constants(2, 2.1)`` is
     ``(6.5397, 1.3884, 12)`` to four decimals.
 
-    With ``hexagonal=True`` (2D only) the lattice is hexagonal (triangular): rows
-    ``dy = dx sqrt(3)/2`` apart, every other row shifted by ``dx/2``, with the unit ``l0`` the
-    spacing of the square lattice of the same particle area, ``l0 = sqrt(dx dy)``
-    (``dx = (4/3)^(1/4) l0 = 1.0746 l0``), as the shock tube's and the hexagonal tank's
-    lattices use it.
+    With ``hexagonal=True`` the lattice is the close-packed one of :func:`lattice_points`: in 2D
+    hexagonal (triangular), with the unit ``l0`` the spacing of the square lattice of the same
+    particle area, ``l0 = sqrt(dx dy)`` (``dx = (4/3)^(1/4) l0 = 1.0746 l0``), as the shock
+    tube's and the hexagonal tank's lattices use it; in 3D face-centred cubic, ``l0`` the cube
+    root of the particle volume.
     """
-    if dim not in (1, 2, 3):
-        raise ValueError(f"dim must be 1, 2 or 3, got {dim}")
     if not re_over_l0 > 0:
         raise ValueError(f"kernel radius re/l0 must be > 0, got {re_over_l0}")
-    if hexagonal and dim != 2:
-        raise ValueError(f"a hexagonal lattice is 2D only, got dim={dim}")
-    m = int(np.ceil(re_over_l0)) + 2
-    if hexagonal:
-        dx = (4.0 / 3.0) ** 0.25
-        dy = dx * np.sqrt(3.0) / 2.0
-        ii, jj = (a.ravel() for a in np.meshgrid(np.arange(-m, m + 1), np.arange(-m, m + 1)))
-        pts = np.stack([(ii + 0.5 * (jj % 2)) * dx, jj * dy], -1)
-    else:
-        axes = [np.arange(-m, m + 1, dtype=np.float64)] * dim
-        pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, dim)
+    m = int(np.ceil(re_over_l0 / (FCC_SPACING if hexagonal and dim == 3 else 1.0))) + 2
+    pts = lattice_points(dim, hexagonal, m)
     r = np.sqrt((pts**2).sum(-1))
     sel = (r > 0) & (r < re_over_l0)
     w = re_over_l0 / r[sel] - 1.0
@@ -165,8 +186,10 @@ def surface_rows(
     the top row misses ``phi_0 = 0.378`` of its weight and has ``n_0 = 0.647 n0``, the second
     ``0.100`` and ``0.980 n0`` (``docs/method.md``, free surface).
     """
+    if hexagonal and dim == 3:
+        return _fcc_surface_rows(re_laplacian, re_density)
     if hexagonal and dim != 2:
-        raise ValueError(f"a hexagonal lattice is 2D only, got dim={dim}")
+        raise ValueError(f"a close-packed (hexagonal) lattice needs dim=2 or 3, got dim={dim}")
     if hexagonal:
         dx = (4.0 / 3.0) ** 0.25
         dy = dx * np.sqrt(3.0) / 2.0
@@ -194,6 +217,28 @@ def surface_rows(
         w_n = np.where((r > 0) & (r < re_density), re_density / np.where(r > 0, r, 1) - 1, 0)
         phi = max(0.0, 1.0 - w_l.sum() / n0_l)
         rows.append((float(phi), float((k + 0.5) * dy), float(w_n.sum() / n0_n)))
+        if phi < 1e-12:
+            break
+    return tuple(rows)
+
+
+def _fcc_surface_rows(re_laplacian, re_density):
+    """:func:`surface_rows` on the face-centred cubic lattice, planes ``h = 2^(-1/3) l0`` apart
+    across its cube axis (the last one taken as vertical)."""
+    h = FCC_SPACING
+    m = int(np.ceil(max(re_laplacian, re_density) / h)) + 2
+    pts = lattice_points(3, True, m)
+    r_all = np.sqrt((pts**2).sum(-1))
+    n0_l = lattice_constants(3, re_laplacian, True)[0]
+    n0_n = lattice_constants(3, re_density, True)[0]
+    rows = []
+    for k in range(m + 1):
+        below = pts[:, -1] <= k * h + 1e-9  # the particle sits k planes under the top one
+        r = r_all[below]
+        w_l = np.where((r > 0) & (r < re_laplacian), re_laplacian / np.where(r > 0, r, 1) - 1, 0)
+        w_n = np.where((r > 0) & (r < re_density), re_density / np.where(r > 0, r, 1) - 1, 0)
+        phi = max(0.0, 1.0 - w_l.sum() / n0_l)
+        rows.append((float(phi), float((k + 0.5) * h), float(w_n.sum() / n0_n)))
         if phi < 1e-12:
             break
     return tuple(rows)

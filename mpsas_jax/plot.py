@@ -6,7 +6,15 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["scatter", "profiles", "radial_profiles", "front_plot", "animate", "FIELDS"]
+__all__ = [
+    "scatter",
+    "scatter3d",
+    "profiles",
+    "radial_profiles",
+    "front_plot",
+    "animate",
+    "FIELDS",
+]
 
 FIELDS = ("pressure", "speed", "density", "velocity_x", "velocity_y", "kind")
 
@@ -23,6 +31,18 @@ def _field(frame, name):
     raise ValueError(f"unknown field {name!r}; valid fields are {FIELDS}")
 
 
+def mid_slice(position, slab=None):
+    """``(M,)`` mask of the particles within ``slab / 2`` of the mid-plane of ``z`` (3D; every
+    particle in 2D). ``slab`` defaults to a twelfth of the particles' extent in ``z``."""
+    pos = np.asarray(position)
+    if pos.shape[1] < 3:
+        return np.ones(len(pos), bool)
+    z = pos[:, 2]
+    lo, hi = float(z.min()), float(z.max())
+    half = 0.5 * (slab if slab is not None else (hi - lo) / 12.0)
+    return np.abs(z - 0.5 * (lo + hi)) <= half
+
+
 def scatter(
     frame,
     field="pressure",
@@ -33,8 +53,11 @@ def scatter(
     vmax=None,
     size=None,
     title=None,
+    slab=None,
 ):
-    """Particles of a :class:`~mpsas_jax.Frame` (or State) coloured by ``field``.
+    """Particles of a :class:`~mpsas_jax.Frame` (or State) coloured by ``field``, in the
+    ``x``-``y`` plane; of a 3D frame the slice :func:`mid_slice` (``slab`` thick) through the
+    middle of the span.
 
     Positions are the scene's own coordinates (as every frame and state holds them).
     """
@@ -42,9 +65,10 @@ def scatter(
 
     if ax is None:
         _, ax = plt.subplots(figsize=(7, 4))
-    pos = np.asarray(frame.position)
-    kind = np.asarray(frame.kind)
-    vals = _field(frame, field)
+    keep = mid_slice(frame.position, slab)
+    pos = np.asarray(frame.position)[keep]
+    kind = np.asarray(frame.kind)[keep]
+    vals = _field(frame, field)[keep]
     fluid = kind == 0
     s = size if size is not None else max(1.0, 4000.0 / max(len(pos), 1))
     if show_walls:
@@ -57,7 +81,34 @@ def scatter(
     ax.set_ylabel("y")
     ax.figure.colorbar(sc, ax=ax, label=field, shrink=0.8)
     t = float(np.asarray(frame.time))
-    ax.set_title(title or f"t = {t:.4g}")
+    ax.set_title(title or f"t = {t:.4g}" + (" (mid-span slice)" if pos.shape[1] == 3 else ""))
+    return ax.figure
+
+
+def scatter3d(frame, field="pressure", *, ax=None, vmin=None, vmax=None, size=None, title=None):
+    """The fluid particles of a 3D frame in perspective (``y`` up), coloured by ``field``."""
+    import matplotlib.pyplot as plt
+
+    pos = np.asarray(frame.position)
+    if pos.shape[1] != 3:
+        raise ValueError(f"scatter3d draws 3D frames, got positions of dimension {pos.shape[1]}")
+    if ax is None:
+        ax = plt.figure(figsize=(7, 5)).add_subplot(projection="3d")
+    fluid = np.asarray(frame.kind) == 0
+    p, vals = pos[fluid], _field(frame, field)[fluid]
+    s = size if size is not None else max(0.5, 8000.0 / max(len(p), 1))
+    sc = ax.scatter(p[:, 0], p[:, 2], p[:, 1], s=s, c=vals, cmap="viridis", vmin=vmin, vmax=vmax)
+    from matplotlib.ticker import MaxNLocator
+
+    ax.set_xlabel("x")
+    ax.set_ylabel("z")
+    ax.set_zlabel("y")
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(MaxNLocator(3))
+    span = np.maximum(np.ptp(p, axis=0), 1e-12)
+    ax.set_box_aspect((span[0], span[2], span[1]))
+    ax.figure.colorbar(sc, ax=ax, label=field, shrink=0.6)
+    ax.set_title(title or f"t = {float(np.asarray(frame.time)):.4g}")
     return ax.figure
 
 

@@ -167,21 +167,21 @@ def dam_break_front(state_or_frame, scene, min_neighbours: int = 0) -> float:
     l0 = scene.config.l0
     if min_neighbours > 0:
         # neighbour counts on a cell grid (no O(N^2) memory)
-        cells = np.floor(x / (2.1 * l0)).astype(np.int64)
-        order = np.lexsort((cells[:, 1], cells[:, 0]))
-        count = np.zeros(len(x), np.int64)
+        import itertools
         from collections import defaultdict
 
+        cells = np.floor(x / (2.1 * l0)).astype(np.int64)
+        count = np.zeros(len(x), np.int64)
         members = defaultdict(list)
-        for k in order:
-            members[(cells[k, 0], cells[k, 1])].append(k)
+        for k, c in enumerate(map(tuple, cells)):
+            members[c].append(k)
         r2 = (2.1 * l0) ** 2
-        for (cx, cy), idx in members.items():
+        offsets = list(itertools.product((-1, 0, 1), repeat=x.shape[1]))
+        for cell, idx in members.items():
             near = [
                 j
-                for dx in (-1, 0, 1)
-                for dy in (-1, 0, 1)
-                for j in members.get((cx + dx, cy + dy), ())
+                for off in offsets
+                for j in members.get(tuple(c + o for c, o in zip(cell, off, strict=True)), ())
             ]
             a, b = x[idx], x[near]
             d2 = np.sum((a[:, None, :] - b[None, :, :]) ** 2, -1)

@@ -11,7 +11,15 @@ from ..config import Config
 from ..neighbors import Domain
 from ..state import DUMMY, FLUID, WALL, Params, State, params_for
 
-__all__ = ["Scene", "make_state", "tank_lattice", "strip_lattice", "check_flag"]
+__all__ = [
+    "Scene",
+    "make_state",
+    "tank_lattice",
+    "tank_lattice_3d",
+    "strip_lattice",
+    "duct_lattice",
+    "check_flag",
+]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -164,6 +172,72 @@ def tank_lattice(
     keep = is_fluid | is_wall | is_dummy
     kind = np.where(is_fluid, FLUID, np.where(is_wall, WALL, DUMMY))[keep].astype(np.int32)
     return np.stack([x, y], -1)[keep], kind, l0
+
+
+def fcc_block(counts, offset=(0, 0, 0)):
+    """Index triples ``(M, 3)`` of the face-centred cubic lattice in the block of planes
+    ``offset[a] <= i_a < offset[a] + counts[a]``: the points ``i + j + k`` even of the cubic
+    grid (its planes ``h`` apart give ``2 h^3`` of volume per point; ``l0 = 2^(1/3) h``)."""
+    axes = [np.arange(o, o + c) for o, c in zip(offset, counts, strict=True)]
+    idx = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    return idx[idx.sum(-1) % 2 == 0]
+
+
+def tank_lattice_3d(
+    tank: tuple[float, float, float],
+    fluid: tuple[float, float, float],
+    h: float,
+    wall_thickness: float,
+    dummy_thickness: float,
+    periodic_span: bool = False,
+):
+    """Fluid, wall and dummy particles of an open-top 3D tank on the face-centred cubic lattice.
+
+    As :func:`tank_lattice` in 3D: the tank's inside is ``[0, W] x [0, H] x [0, D]`` for
+    ``tank = (W, H, D)`` (``y`` up), the fluid fills ``[0, a] x [0, b] x [0, c]`` for
+    ``fluid = (a, b, c)``, and the lattice, planes ``h`` apart with points at
+    ``((i + 1/2) h, (j + 1/2) h, (k + 1/2) h)`` for ``i + j + k`` even, runs on through the
+    walls. A point outside the tank at distance ``d`` (beyond the side walls, below the floor,
+    and beyond the front and back walls unless ``periodic_span``) is ``WALL`` for
+    ``d <= wall_thickness`` and ``DUMMY`` for ``d <= wall_thickness + dummy_thickness`` (in
+    ``l0``). With ``periodic_span`` the span ``D`` is periodic: it must hold an even number of
+    planes so that the lattice joins itself. Sizes are whole planes (:func:`lattice_rows`).
+
+    Returns ``(points (M, 3), kind (M,), l0)`` with ``l0 = 2^(1/3) h``.
+    """
+    l0 = float(2.0 ** (1.0 / 3.0) * h)
+    outer = (wall_thickness + dummy_thickness) * l0
+    n = [int(round(t / h)) for t in tank]
+    if periodic_span and n[2] % 2:
+        raise ValueError(
+            f"a periodic span needs an even number of lattice planes, got {n[2]} (span "
+            f"{tank[2]} with planes {h} apart); change the span or the resolution"
+        )
+    mo = int(np.ceil(outer / h)) + 1
+    lo = (-mo, -mo, 0 if periodic_span else -mo)
+    counts = (n[0] + 2 * mo, n[1] + mo, n[2] + (0 if periodic_span else 2 * mo))
+    pts = (fcc_block(counts, lo) + 0.5) * h
+    x, y, z = pts.T
+    outside = [-x, x - n[0] * h, -y]
+    if not periodic_span:
+        outside += [-z, z - n[2] * h]
+    d = np.maximum.reduce(outside)
+    is_fluid = (x > 0) & (x < fluid[0]) & (y > 0) & (y < fluid[1]) & (z > 0) & (z < fluid[2])
+    is_wall = (d > 0) & (d <= wall_thickness * l0 * (1 + 1e-9))
+    is_dummy = (d > 0) & ~is_wall & (d <= outer * (1 + 1e-9))
+    keep = is_fluid | is_wall | is_dummy
+    kind = np.where(is_fluid, FLUID, np.where(is_wall, WALL, DUMMY))[keep].astype(np.int32)
+    return pts[keep], kind, l0
+
+
+def duct_lattice(columns, rows: int):
+    """Index triples ``(M, 3)`` and plane index along x ``(M,)`` of a square duct on the
+    face-centred cubic lattice: planes ``columns`` along the tube and ``rows`` planes across in
+    each of ``y`` and ``z`` (even, for a duct periodic across). Points sit at
+    ``(i + 1/2) h`` (times the spacing, applied by the caller)."""
+    columns = np.asarray(columns)
+    idx = fcc_block((len(columns), rows, rows), (int(columns[0]), 0, 0))
+    return idx, idx[:, 0]
 
 
 def lattice_rows(length: float, spacing: float) -> tuple[int, float]:

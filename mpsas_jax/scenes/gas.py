@@ -1,6 +1,9 @@
-"""Shock tubes: a 2D strip of ideal gas, periodic across, closed at both ends."""
+"""Shock tubes: a 2D strip (or a 3D square duct) of ideal gas, periodic across, closed at both
+ends."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
@@ -11,7 +14,7 @@ from ..neighbors import Domain
 from ..resources import check_memory
 from ..riemann import RiemannProblem
 from ..state import FLUID, WALL, Params
-from .base import Scene, check_flag, make_state, strip_lattice
+from .base import Scene, check_flag, duct_lattice, make_state, strip_lattice
 
 __all__ = ["shock_tube", "shock_tube_for", "GAS_KERNELS", "gas_material"]
 
@@ -46,8 +49,9 @@ def shock_tube(
     kernel: str = "mps",
     smoothing: float = 0.0,
     name: str = "shock_tube",
+    dim: int = 2,
 ) -> Scene:
-    """A Riemann problem as a 2D particle strip (defaults: Sod 1978).
+    """A Riemann problem as a 2D particle strip or a 3D duct (defaults: Sod 1978).
 
     Particles sit on a hexagonal lattice (rows ``dy = dx sqrt(3)/2`` apart, odd rows shifted by
     ``dx/2``) of spacing ``dx = (x_max - x_min)/resolution`` along the tube, with equal spacing
@@ -80,6 +84,10 @@ def shock_tube(
         ``rho``, ``u`` and ``P``: a contact keeps the error its particles get next to a sharp
         jump (Puri & Ramachandran 2014, arXiv:1311.2167), 60% of ``p*`` for Sod with the
         Wendland weight against 18% with ``s = 1`` (``docs/validation.md``).
+      dim: 2 (default) or 3: a square duct periodic across ``y`` and ``z`` on the face-centred
+        cubic lattice, its nearest neighbours about ``dx`` apart: ``round(sqrt(2) resolution)``
+        planes ``h`` along the tube, ``rows`` planes across each way (even), ``l0 = 2^(1/3) h``
+        and end blocks ``ceil(sqrt(2) wall_layers)`` planes thick.
     """
     prob = RiemannProblem(
         left=tuple(left),
@@ -90,28 +98,16 @@ def shock_tube(
         t_end=float(0.2 if t_end is None else t_end),
         name=name,
     )
-    hexagonal = _check_tube(prob, resolution, rows, hexagonal, smoothing)
-    x_min, x_max = prob.x_range
-    dx = (x_max - x_min) / resolution  # spacing along the tube
-    # Inflow: gas moving into the tube must already be there (upstream of x_min / x_max), so
-    # that at t_end the particles still cover [x_min, x_max] with the infinite-tube solution.
-    ext_l = int(np.ceil(max(prob.left[1], 0.0) * prob.t_end / dx))
-    ext_r = int(np.ceil(max(-prob.right[1], 0.0) * prob.t_end / dx))
-    n_gas = resolution + ext_l + ext_r
-    dy = dx * np.sqrt(3.0) / 2.0 if hexagonal else dx  # row spacing (as strip_lattice)
-    l0 = float(np.sqrt(dx * dy))  # the square lattice of the same particle volume
+    hexagonal = _check_tube(prob, resolution, rows, hexagonal, smoothing, dim)
+    geo = _TubeGeometry.of(prob, resolution, rows, hexagonal, wall_layers, dim)
     effects = [gas_material(kernel), fx.ArtificialViscosity(), fx.ArtificialConductivity()]
     effects.append(fx.Walls())
     if heat_conduction:
         effects.append(fx.HeatConduction())
-    config = Config(dim=2, l0=l0, effects=tuple(effects), cfl=0.25, dt_max=1.0)
-    check_memory(
-        (n_gas + 2 * wall_layers) * rows, config, what=f"shock_tube(resolution={resolution})"
-    )
+    config = Config(dim=dim, l0=geo.l0, effects=tuple(effects), cfl=0.25, dt_max=1.0)
+    check_memory(geo.count, config, what=f"shock_tube(resolution={resolution}, dim={dim})")
     # the lattice only after the memory check: a too-fine request must fail before allocating
-    state, domain = _tube_particles(
-        prob, resolution, rows, hexagonal, wall_layers, ext_l, ext_r, float(smoothing)
-    )
+    state, domain = _tube_particles(prob, geo, hexagonal, float(smoothing))
     params = Params(gamma=float(gamma)).astype(np.float64)
     return Scene(
         name="shock_tube",
@@ -121,11 +117,57 @@ def shock_tube(
         state=state,
         t_end=prob.t_end,
         reference=prob,
-        options=_tube_options(prob, resolution, rows, hexagonal, kernel, smoothing),
+        options=_tube_options(prob, resolution, rows, hexagonal, kernel, smoothing, dim),
     )
 
 
-def _tube_options(prob, resolution, rows, hexagonal, kernel, smoothing) -> dict:
+@dataclasses.dataclass(frozen=True)
+class _TubeGeometry:
+    """The tube's lattice: ``spacing`` of the columns (2D) or planes (3D) along it, ``rows``
+    across, ``columns`` of gas (inflow included, ``ext_l`` and ``ext_r`` of them upstream of
+    each end), ``layers`` per end block, the nearest-neighbour distance ``dx`` (the unit of
+    ``smoothing``), ``l0`` and the particle ``volume``."""
+
+    dim: int
+    spacing: float
+    dx: float
+    rows: int
+    columns: int
+    layers: int
+    ext_l: int
+    ext_r: int
+    l0: float
+    volume: float
+
+    @classmethod
+    def of(cls, prob, resolution, rows, hexagonal, wall_layers, dim):
+        length = prob.x_range[1] - prob.x_range[0]
+        if dim == 3:
+            planes = max(int(round(np.sqrt(2.0) * resolution)), 2)
+            spacing, layers = length / planes, int(np.ceil(np.sqrt(2.0) * wall_layers))
+            dx, volume, along = np.sqrt(2.0) * spacing, 2.0 * spacing**3, planes
+        else:
+            spacing = dx = length / resolution
+            dy = dx * np.sqrt(3.0) / 2.0 if hexagonal else dx  # row spacing (strip_lattice)
+            layers, volume, along = wall_layers, dx * dy, resolution
+        # Inflow: gas moving into the tube must already be there (upstream of x_min / x_max),
+        # so that at t_end the particles still cover [x_min, x_max] (the infinite tube).
+        ext_l = int(np.ceil(max(prob.left[1], 0.0) * prob.t_end / spacing))
+        ext_r = int(np.ceil(max(-prob.right[1], 0.0) * prob.t_end / spacing))
+        return cls(
+            dim=dim, spacing=float(spacing), dx=float(dx), rows=int(rows),
+            columns=along + ext_l + ext_r, layers=int(layers), ext_l=ext_l, ext_r=ext_r,
+            l0=float(volume ** (1.0 / dim)), volume=float(volume),
+        )  # fmt: skip
+
+    @property
+    def count(self) -> int:
+        """Particles of the tube, end blocks included."""
+        across = self.rows if self.dim == 2 else self.rows**2 // 2
+        return (self.columns + 2 * self.layers) * across
+
+
+def _tube_options(prob, resolution, rows, hexagonal, kernel, smoothing, dim) -> dict:
     """The scene's builder options (JSON-friendly), as :func:`shock_tube` takes them."""
     return dict(
         left=list(map(float, prob.left)),
@@ -138,11 +180,14 @@ def _tube_options(prob, resolution, rows, hexagonal, kernel, smoothing) -> dict:
         hexagonal=bool(hexagonal),
         kernel=str(kernel),
         smoothing=float(smoothing),
+        dim=int(dim),
     )
 
 
-def _check_tube(prob, resolution, rows, hexagonal, smoothing) -> bool:
+def _check_tube(prob, resolution, rows, hexagonal, smoothing, dim=2) -> bool:
     """Validate the tube's sizes and smoothing; returns ``hexagonal`` as a bool."""
+    if dim not in (2, 3) or isinstance(dim, bool):
+        raise ValueError(f"dim must be 2 or 3, got {dim!r} (on the command line: --set dim=3)")
     number = isinstance(smoothing, (int, float, np.number)) and not isinstance(smoothing, bool)
     if not (number and np.isfinite(smoothing) and smoothing >= 0):
         raise ValueError(
@@ -155,6 +200,10 @@ def _check_tube(prob, resolution, rows, hexagonal, smoothing) -> bool:
     if prob.t_end <= 0:
         raise ValueError(f"t_end must be > 0, got {prob.t_end}")
     hexagonal = check_flag("hexagonal", hexagonal)
+    if dim == 3 and not hexagonal:
+        raise ValueError(
+            "the 3D duct starts on the face-centred cubic lattice only; leave hexagonal=True"
+        )
     if hexagonal and rows % 2:
         raise ValueError(
             f"rows must be even for a hexagonal lattice (periodic across), got {rows}; "
@@ -163,40 +212,42 @@ def _check_tube(prob, resolution, rows, hexagonal, smoothing) -> bool:
     return hexagonal
 
 
-def _tube_particles(prob, resolution, rows, hexagonal, wall_layers, ext_l, ext_r, smoothing):
-    """The strip's particles (gas, inflow and the end blocks) and the box that holds them
-    until ``t_end``: ``(state, domain)``. ``smoothing`` is the initial jump's width in ``dx``
-    (0: sharp)."""
-    x_min = prob.x_range[0]
-    dx = (prob.x_range[1] - x_min) / resolution
-    dy = dx * np.sqrt(3.0) / 2.0 if hexagonal else dx
-    n_gas = resolution + ext_l + ext_r
-    gamma = prob.gamma
-    i = np.arange(n_gas + 2 * wall_layers) - wall_layers - ext_l
-    pos, ii, _ = strip_lattice(i, rows, dx, hexagonal)
+def _tube_particles(prob, geo, hexagonal, smoothing):
+    """The strip's (duct's) particles (gas, inflow and the end blocks) and the box that holds
+    them until ``t_end``: ``(state, domain)``. ``smoothing`` is the initial jump's width in
+    ``geo.dx`` (0: sharp)."""
+    x_min, h = prob.x_range[0], geo.spacing
+    i = np.arange(geo.columns + 2 * geo.layers) - geo.layers - geo.ext_l
+    if geo.dim == 3:
+        idx, ii = duct_lattice(i, geo.rows)
+        pos = (idx + 0.5) * h
+        width, dy = geo.rows * h, None
+    else:
+        pos, ii, dy = strip_lattice(i, geo.rows, h, hexagonal)
+        width = geo.rows * dy
     pos[:, 0] += x_min
     if smoothing > 0:
-        right = 0.5 * (1.0 + np.tanh((pos[:, 0] - prob.x0) / (smoothing * dx)))
+        right = 0.5 * (1.0 + np.tanh((pos[:, 0] - prob.x0) / (smoothing * geo.dx)))
         rho, u, p = (a + (b - a) * right for a, b in zip(prob.left, prob.right, strict=True))
     else:
         on_left = pos[:, 0] < prob.x0
         rho, u, p = (np.where(on_left, a, b) for a, b in zip(prob.left, prob.right, strict=True))
-    kind = np.where((ii < -ext_l) | (ii >= resolution + ext_r), WALL, FLUID).astype(np.int32)
-    vel = np.stack([u, np.zeros_like(u)], -1)
-    energy = p / ((gamma - 1) * rho)
-    mass = rho * dx * dy
+    gas_end = geo.columns - geo.ext_l
+    kind = np.where((ii < -geo.ext_l) | (ii >= gas_end), WALL, FLUID).astype(np.int32)
+    vel = np.zeros((len(pos), geo.dim))
+    vel[:, 0] = u
+    energy = p / ((prob.gamma - 1) * rho)
+    mass = rho * geo.volume if geo.dim == 3 else rho * h * dy  # rho dx dy
 
     # The end blocks move with their side's velocity (a piston moving with the far-field gas
     # sends no wave), so the box must hold where they will be at t_end.
     travel_l = max(-prob.left[1] * prob.t_end, 0.0)
     travel_r = max(prob.right[1] * prob.t_end, 0.0)
-    margin = 2.0 * dx
-    lower = (x_min - (wall_layers + ext_l) * dx - margin - travel_l, 0.0)
-    box = (
-        (n_gas + 2 * wall_layers) * dx + 2 * margin + travel_l + travel_r,
-        rows * dy,
-    )
-    domain = Domain(box=box, periodic=(False, True), lower=lower)
+    margin = 2.0 * h
+    lower = (x_min - (geo.layers + geo.ext_l) * h - margin - travel_l,) + (0.0,) * (geo.dim - 1)
+    length = (geo.columns + 2 * geo.layers) * h + 2 * margin + travel_l + travel_r
+    box = (length,) + (width,) * (geo.dim - 1)
+    domain = Domain(box=box, periodic=(False,) + (True,) * (geo.dim - 1), lower=lower)
     return make_state(pos, vel, rho, p, energy, mass, kind), domain
 
 

@@ -12,7 +12,7 @@ from ..multigrid import Automatic
 from ..neighbors import Domain
 from ..resources import check_memory
 from ..state import Params, params_for
-from .base import Scene, check_flag, lattice_rows, make_state, tank_lattice
+from .base import Scene, check_flag, lattice_rows, make_state, tank_lattice, tank_lattice_3d
 
 __all__ = ["dam_break", "hydrostatic", "DamBreakReference", "HydrostaticReference"]
 
@@ -67,10 +67,10 @@ def _check_surface(surface, corrected_projection):
 
 
 def _liquid_params(config, g, viscosity):
-    """The liquid scenes' params: gravity ``(0, -g)``, and ``viscosity`` where the scene has
+    """The liquid scenes' params: gravity ``(0, -g)`` (``(0, -g, 0)`` in 3D, ``y`` up), and ``viscosity`` where the scene has
     the term (``viscosity > 0``); the rest are the effects' defaults (the relaxation of the
     extrapolated surface: ``EXTRAPOLATED_RELAXATION``)."""
-    given = dict(gravity=(0.0, -g))
+    given = dict(gravity=(0.0, -g) if config.dim == 2 else (0.0, -g, 0.0))
     if config.has(fx.Viscosity):
         given["viscosity"] = viscosity
     if config.has(fx.ExtrapolatedSurface):
@@ -79,7 +79,13 @@ def _liquid_params(config, g, viscosity):
 
 
 def _liquid_config(
-    l0, dt_max, viscosity_on=True, hexagonal=True, surface="flagged", corrected_projection=False
+    l0,
+    dt_max,
+    viscosity_on=True,
+    hexagonal=True,
+    surface="flagged",
+    corrected_projection=False,
+    dim=2,
 ):
     """The liquid scenes' configuration. ``surface="flagged"``: :class:`FreeSurface` (``p = 0``
     on the particles the number-density test flags); ``"extrapolated"``:
@@ -107,7 +113,7 @@ def _liquid_config(
     if viscosity_on:
         effects.insert(2, fx.Viscosity())
     return Config(
-        dim=2,
+        dim=dim,
         l0=l0,
         effects=tuple(effects),
         re_density=2.1,
@@ -125,10 +131,72 @@ def _spacing(hexagonal):
     return ratio, float(np.sqrt(ratio))
 
 
-def _tank_count(width, height, l0):
-    """Number of wall and dummy particles of a tank (an estimate for the memory check)."""
+def _tank_count(width, height, l0, span=None, periodic_span=False):
+    """Number of wall and dummy particles of a tank (an estimate for the memory check); 3D
+    with ``span``."""
     t = (WALL_LAYERS + DUMMY_LAYERS) * l0
-    return int(np.ceil(((width + 2 * t) * (height + t) - width * height) / l0**2))
+    if span is None:
+        return int(np.ceil(((width + 2 * t) * (height + t) - width * height) / l0**2))
+    deep = span if periodic_span else span + 2 * t
+    return int(np.ceil(((width + 2 * t) * (height + t) * deep - width * height * span) / l0**3))
+
+
+#: the 3D lattice: face-centred cubic, nearest neighbours ``sqrt(2) h`` apart for planes ``h``
+#: apart (``l0 = 2^(1/3) h``)
+FCC_L0_PER_PLANE = 2.0 ** (1.0 / 3.0)
+
+
+def _check_dim(dim, hexagonal, periodic_span):
+    if dim not in (2, 3) or isinstance(dim, bool):
+        raise ValueError(f"dim must be 2 or 3, got {dim!r} (on the command line: --set dim=3)")
+    periodic_span = check_flag("periodic_span", periodic_span)
+    if dim == 3 and not hexagonal:
+        raise ValueError(
+            "the 3D scenes start on the face-centred cubic lattice only; leave hexagonal=True"
+        )
+    if dim == 2 and periodic_span:
+        raise ValueError("periodic_span is for dim=3 (a 2D scene has no span)")
+    return int(dim), periodic_span
+
+
+def _plane_spacing(length, planes):
+    """``(h, count)``: the spacing of ``planes`` lattice planes (at least 2) filling ``length``."""
+    count = max(int(planes), 2)
+    return length / count, count
+
+
+def _column_lattice(a, resolution, hexagonal, dim):
+    """``(dx, l0, row)`` of the dam break: the spacing across (2D columns or 3D planes, nearest
+    neighbours about ``a/resolution`` apart), the kernel unit and the row (plane) spacing up."""
+    if dim == 3:
+        dx, _ = _plane_spacing(a, round(np.sqrt(2.0) * resolution))
+        return dx, dx * FCC_L0_PER_PLANE, dx
+    dx = a / resolution
+    ratio, l0_dx = _spacing(hexagonal)
+    return dx, dx * l0_dx, dx * ratio
+
+
+def _span_planes(span, default, h, config, periodic_span):
+    """The 3D span as whole planes ``h`` apart (an even number when periodic); ``None`` in 2D.
+
+    A periodic span must hold twice the interaction radius (``config.cutoff``): the default
+    span (``default``, when ``span`` is None) widens to it, a given one is refused."""
+    if config.dim == 2:
+        return None
+    least = 2.0 * config.cutoff if periodic_span else 0.0
+    if span is None:
+        span = max(default, least)
+    span = float(span)
+    _check_positive("span", span)
+    count = max(int(round(span / h)), 2)
+    if periodic_span and count % 2:
+        count += 1
+    if count * h < least:
+        raise ValueError(
+            f"a periodic span of {count * h:.4g} is shorter than twice the interaction radius "
+            f"({least:.4g}); pass span >= {least:.4g} or a finer resolution"
+        )
+    return count * h
 
 
 def _check_positive(name, v):
@@ -143,18 +211,36 @@ def _check_resolution(resolution):
         raise ValueError(f"resolution must be an integer > 0, got {resolution!r}")
 
 
-def _tank_scene(name, *, tank, fluid, dx, hexagonal, config, params, t_end, reference, options):
-    pos, kind, l0 = tank_lattice(tank, fluid, dx, WALL_LAYERS, DUMMY_LAYERS, hexagonal)
-    width, height = tank
+def _tank_scene(
+    name, *, tank, fluid, dx, hexagonal, config, params, t_end, reference, options,
+    periodic_span=False,
+):  # fmt: skip
+    """The tank's particles and box: 2D on :func:`tank_lattice`, 3D (``len(tank) == 3``) on
+    :func:`tank_lattice_3d` with planes ``dx`` apart."""
+    dim = len(tank)
+    if dim == 3:
+        pos, kind, l0 = tank_lattice_3d(tank, fluid, dx, WALL_LAYERS, DUMMY_LAYERS, periodic_span)
+    else:
+        pos, kind, l0 = tank_lattice(tank, fluid, dx, WALL_LAYERS, DUMMY_LAYERS, hexagonal)
+    width, height = tank[:2]
     layers = WALL_LAYERS + DUMMY_LAYERS
     margin = 2.0 * l0
-    lower = (-(layers * l0 + margin), -(layers * l0 + margin))
+    pad = layers * l0 + margin
+    lower = (-pad, -pad)
     # open sky above the tank (SKY times as tall as the tank) so a splash stays inside the box
-    box = (width + 2 * (layers * l0 + margin), (1 + SKY) * height + layers * l0 + 2 * margin)
-    domain = Domain(box=box, periodic=(False, False), lower=lower)
+    box = (width + 2 * pad, (1 + SKY) * height + layers * l0 + 2 * margin)
+    periodic = (False, False)
+    if dim == 3:
+        lower += (0.0,) if periodic_span else (-pad,)
+        box += (tank[2],) if periodic_span else (tank[2] + 2 * pad,)
+        periodic += (bool(periodic_span),)
+    domain = Domain(box=box, periodic=periodic, lower=lower)
     if isinstance(config.preconditioner, Automatic):
         # the multigrid's cells cover the tank, not the sky (a splash joins the top cells)
-        tank_box = (lower, (width - lower[0], height - lower[1]))
+        upper = (width - lower[0], height - lower[1])
+        if dim == 3:
+            upper += (lower[2] + box[2],)
+        tank_box = (lower, upper)
         mg = dataclasses.replace(config.preconditioner.multigrid, box=tank_box)
         config = dataclasses.replace(
             config, preconditioner=dataclasses.replace(config.preconditioner, multigrid=mg)
@@ -163,11 +249,11 @@ def _tank_scene(name, *, tank, fluid, dx, hexagonal, config, params, t_end, refe
     rho0 = float(params.rest_density)
     state = make_state(
         pos,
-        np.zeros((n, 2)),
+        np.zeros((n, dim)),
         np.full(n, rho0),
         np.zeros(n),
         np.zeros(n),
-        np.full(n, rho0 * l0**2),
+        np.full(n, rho0 * l0**dim),
         kind,
     )
     return Scene(
@@ -199,6 +285,9 @@ def dam_break(
     hexagonal: bool = True,
     surface: str = "flagged",
     corrected_projection: bool = False,
+    dim: int = 2,
+    span: float | None = None,
+    periodic_span: bool = False,
 ) -> Scene:
     """Collapse of a water column (Martin & Moyce 1952; Koshizuka & Oka 1996).
 
@@ -221,41 +310,46 @@ def dam_break(
         :func:`_liquid_config`): the pressure noise at ``T = 1`` falls from 0.11 to 0.03 ρga.
       corrected_projection: :class:`~mpsas_jax.effects.Liquid`'s; in the dam break it throws
         splash over the back wall (``docs/limitations.md``).
+      dim: 2 (default) or 3. In 3D the column is ``a x h x span`` and spans the tank (walls on
+        every side, ``z`` across), on the face-centred cubic lattice with nearest neighbours
+        about ``a/resolution`` apart: ``round(sqrt(2) resolution)`` planes across ``a``,
+        planes ``h_p`` apart and ``l0 = 2^(1/3) h_p``.
+      span: the tank's (and the column's) extent across in 3D (m; default ``a``), rounded to
+        whole planes.
+      periodic_span: 3D only: the span is periodic instead of walled (a slice of an infinitely
+        wide tank; the span is rounded to an even number of planes).
 
-    The kernel unit is ``l0 = sqrt(dx dy)`` (the square lattice of the same particle area).
+    The kernel unit is ``l0 = sqrt(dx dy)`` (the square lattice of the same particle area) in
+    2D and the cube root of the particle volume in 3D.
     """
     a, h = (float(v) for v in column)
     width, height = (float(v) for v in tank)
-    for nm, v in (
-        ("column width", a),
-        ("column height", h),
-        ("tank width", width),
-        ("tank height", height),
-        ("g", g),
-    ):
+    for nm, v in (("column width", a), ("column height", h), ("tank width", width),
+                  ("tank height", height), ("g", g)):  # fmt: skip
         _check_positive(nm, v)
     _check_resolution(resolution)
     hexagonal = check_flag("hexagonal", hexagonal)
     surface, corrected_projection = _check_surface(surface, corrected_projection)
+    dim, periodic_span = _check_dim(dim, hexagonal, periodic_span)
     if a > width or h > height:
         raise ValueError(
             f"the column {a} x {h} m does not fit in the tank {width} x {height} m; "
             "make the tank larger or the column smaller"
         )
-    dx = a / resolution
-    ratio, l0_dx = _spacing(hexagonal)
-    l0 = dx * l0_dx
-    _, h_fluid = lattice_rows(h, dx * ratio)
+    dx, l0, row = _column_lattice(a, resolution, hexagonal, dim)
+    _, h_fluid = lattice_rows(h, row)
     _, w_tank = lattice_rows(width, dx)
-    _, h_tank = lattice_rows(height, dx * ratio)
+    _, h_tank = lattice_rows(height, row)
     u_ref = np.sqrt(2 * g * h_fluid)
     config = _liquid_config(
-        l0, 0.2 * l0 / u_ref, viscosity > 0, hexagonal, surface, corrected_projection
+        l0, 0.2 * l0 / u_ref, viscosity > 0, hexagonal, surface, corrected_projection, dim
     ).replace(cg_tol=DAM_BREAK_CG_TOL)
+    z = _span_planes(span, a, dx, config, periodic_span)
     check_memory(
-        _tank_count(width, height, l0) + int(np.ceil(a * h / l0**2)),
+        _tank_count(width, height, l0, z, periodic_span)
+        + int(np.ceil(a * h * (1.0 if z is None else z) / l0**dim)),
         config,
-        what=f"dam_break(resolution={resolution})",
+        what=f"dam_break(resolution={resolution}, dim={dim})",
     )
     params = _liquid_params(config, g, viscosity)
     t_end = 6.0 / np.sqrt(2 * g / a) if t_end is None else float(t_end)
@@ -265,21 +359,19 @@ def dam_break(
         column_height=h_fluid,
         tank_width=w_tank,
         g=g,
-        front_offset=0.25 * dx if hexagonal else 0.5 * dx,
+        front_offset=0.25 * dx if hexagonal and dim == 2 else 0.5 * dx,
     )
     opts = dict(
-        column=[a, h],
-        tank=[width, height],
-        resolution=int(resolution),
-        viscosity=viscosity,
-        g=g,
-        hexagonal=bool(hexagonal),
-        surface=surface,
-        corrected_projection=corrected_projection,
-    )
+        column=[a, h], tank=[width, height], resolution=int(resolution), viscosity=viscosity,
+        g=g, hexagonal=bool(hexagonal), surface=surface,
+        corrected_projection=corrected_projection, dim=dim, span=z, periodic_span=periodic_span,
+    )  # fmt: skip
+    tank, fluid = (w_tank, h_tank), (a, h_fluid)
+    if dim == 3:
+        tank, fluid = tank + (z,), fluid + (z,)
     return _tank_scene(
-        "dam_break", tank=(w_tank, h_tank), fluid=(a, h_fluid), dx=dx, hexagonal=hexagonal,
-        config=config, params=params, t_end=t_end, reference=ref, options=opts,
+        "dam_break", tank=tank, fluid=fluid, dx=dx, hexagonal=hexagonal, config=config,
+        params=params, t_end=t_end, reference=ref, options=opts, periodic_span=periodic_span,
     )  # fmt: skip
 
 
@@ -293,6 +385,9 @@ def hydrostatic(
     hexagonal: bool = True,
     surface: str = "flagged",
     corrected_projection: bool = False,
+    dim: int = 2,
+    span: float | None = None,
+    periodic_span: bool = False,
 ) -> Scene:
     """Water at rest in a tank: the bottom pressure must settle at ``rho g H``.
 
@@ -305,26 +400,35 @@ def hydrostatic(
         (see :func:`dam_break`). ``surface="extrapolated", corrected_projection=True`` is the
         quiet tank: over (1, 2] s its largest speed is 0.020 ``sqrt(g H)`` against 0.16
         flagged, and over 20 s its bottom pressure scatters 24x less (``docs/validation.md``).
+      dim, span, periodic_span: a 3D tank (``dim=3``) on the face-centred cubic lattice, with
+        ``resolution`` planes over the depth, ``span`` across (default ``width``) and walls on
+        every side unless ``periodic_span`` (see :func:`dam_break`).
     """
     for nm, v in (("width", width), ("depth", depth), ("g", g), ("t_end", t_end)):
         _check_positive(nm, v)
     _check_resolution(resolution)
     hexagonal = check_flag("hexagonal", hexagonal)
     surface, corrected_projection = _check_surface(surface, corrected_projection)
-    ratio, l0_dx = _spacing(hexagonal)
+    dim, periodic_span = _check_dim(dim, hexagonal, periodic_span)
     dy = depth / resolution
-    dx = dy / ratio
-    l0 = dx * l0_dx
+    if dim == 3:
+        dx, l0 = dy, dy * FCC_L0_PER_PLANE
+    else:
+        ratio, l0_dx = _spacing(hexagonal)
+        dx = dy / ratio
+        l0 = dx * l0_dx
     _, w_tank = lattice_rows(width, dx)
     _, h_tank = lattice_rows(1.5 * depth, dy)
     u_ref = np.sqrt(g * depth)
     config = _liquid_config(
-        l0, 0.2 * l0 / u_ref, viscosity > 0, hexagonal, surface, corrected_projection
+        l0, 0.2 * l0 / u_ref, viscosity > 0, hexagonal, surface, corrected_projection, dim
     )
+    z = _span_planes(span, width, dx, config, periodic_span)
     check_memory(
-        _tank_count(width, 1.5 * depth, l0) + int(np.ceil(width * depth / l0**2)),
+        _tank_count(width, 1.5 * depth, l0, z, periodic_span)
+        + int(np.ceil(width * depth * (1.0 if z is None else z) / l0**dim)),
         config,
-        what=f"hydrostatic(resolution={resolution})",
+        what=f"hydrostatic(resolution={resolution}, dim={dim})",
     )
     params = _liquid_params(config, g, viscosity)
     ref = HydrostaticReference(width=w_tank, depth=depth, g=g, rho=float(params.rest_density))
@@ -337,8 +441,14 @@ def hydrostatic(
         hexagonal=bool(hexagonal),
         surface=surface,
         corrected_projection=corrected_projection,
+        dim=dim,
+        span=z,
+        periodic_span=periodic_span,
     )
+    tank, fluid = (w_tank, h_tank), (w_tank, depth)
+    if dim == 3:
+        tank, fluid = tank + (z,), fluid + (z,)
     return _tank_scene(
-        "hydrostatic", tank=(w_tank, h_tank), fluid=(w_tank, depth), dx=dx, hexagonal=hexagonal,
-        config=config, params=params, t_end=t_end, reference=ref, options=opts,
+        "hydrostatic", tank=tank, fluid=fluid, dx=dx, hexagonal=hexagonal, config=config,
+        params=params, t_end=t_end, reference=ref, options=opts, periodic_span=periodic_span,
     )  # fmt: skip
