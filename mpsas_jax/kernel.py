@@ -213,11 +213,8 @@ def surface_rows(
             height = np.full((len(lateral), 1), (k - j) * dy)
             pts.append(np.concatenate([(lateral + shift) * dx, height], -1))
         r = np.sqrt((np.concatenate(pts) ** 2).sum(-1))
-        w_l = np.where((r > 0) & (r < re_laplacian), re_laplacian / np.where(r > 0, r, 1) - 1, 0)
-        w_n = np.where((r > 0) & (r < re_density), re_density / np.where(r > 0, r, 1) - 1, 0)
-        phi = max(0.0, 1.0 - w_l.sum() / n0_l)
-        rows.append((float(phi), float((k + 0.5) * dy), float(w_n.sum() / n0_n)))
-        if phi < 1e-12:
+        rows.append(_surface_row(r, (k + 0.5) * dy, re_laplacian, re_density, n0_l, n0_n))
+        if rows[-1][0] < 1e-12:
             break
     return tuple(rows)
 
@@ -234,11 +231,15 @@ def _fcc_surface_rows(re_laplacian, re_density):
     rows = []
     for k in range(m + 1):
         below = pts[:, -1] <= k * h + 1e-9  # the particle sits k planes under the top one
-        r = r_all[below]
-        w_l = np.where((r > 0) & (r < re_laplacian), re_laplacian / np.where(r > 0, r, 1) - 1, 0)
-        w_n = np.where((r > 0) & (r < re_density), re_density / np.where(r > 0, r, 1) - 1, 0)
-        phi = max(0.0, 1.0 - w_l.sum() / n0_l)
-        rows.append((float(phi), float((k + 0.5) * h), float(w_n.sum() / n0_n)))
-        if phi < 1e-12:
+        rows.append(_surface_row(r_all[below], (k + 0.5) * h, re_laplacian, re_density, n0_l, n0_n))
+        if rows[-1][0] < 1e-12:
             break
     return tuple(rows)
+
+
+def _surface_row(r, depth, re_laplacian, re_density, n0_l, n0_n):
+    """``(phi, depth, n/n0)`` of a particle whose neighbours below the surface lie at ``r``."""
+    w_l = np.where((r > 0) & (r < re_laplacian), re_laplacian / np.where(r > 0, r, 1) - 1, 0)
+    w_n = np.where((r > 0) & (r < re_density), re_density / np.where(r > 0, r, 1) - 1, 0)
+    phi = max(0.0, 1.0 - w_l.sum() / n0_l)
+    return float(phi), float(depth), float(w_n.sum() / n0_n)
