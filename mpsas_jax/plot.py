@@ -32,15 +32,17 @@ def _field(frame, name):
 
 
 def mid_slice(position, slab=None):
-    """``(M,)`` mask of the particles within ``slab / 2`` of the mid-plane of ``z`` (3D; every
-    particle in 2D). ``slab`` defaults to a twelfth of the particles' extent in ``z``."""
+    """``(M,)`` mask of a slice through the middle of ``z`` (3D; every particle in 2D): the
+    particles within ``slab / 2`` of the particle plane nearest the mid-plane (so the slice is
+    never empty). ``slab`` defaults to a twelfth of the particles' extent in ``z``."""
     pos = np.asarray(position)
     if pos.shape[1] < 3:
         return np.ones(len(pos), bool)
     z = pos[:, 2]
     lo, hi = float(z.min()), float(z.max())
     half = 0.5 * (slab if slab is not None else (hi - lo) / 12.0)
-    return np.abs(z - 0.5 * (lo + hi)) <= half
+    offset = np.abs(z - 0.5 * (lo + hi))
+    return offset <= offset.min() + half
 
 
 def scatter(

@@ -148,6 +148,10 @@ def test_3d_pictures_and_files(tmp_path):
     assert rc == 0
     for name in ("snapshots.png", "scatter3d.png"):
         assert (out / name).stat().st_size > 1000
+    # the slice holds particles (the mid-plane of 6 planes falls between two of them)
+    final = np.load(out / "final.npz")
+    sliced = m.plot.mid_slice(final["position"])
+    assert 0 < sliced.sum() < len(sliced)
     mesh = meshio.read(sorted((out / "vtu").glob("frame_*.vtu"))[-1])
     assert np.ptp(mesh.points[:, 2]) > 0.1  # the span, not a flat z = 0
 
