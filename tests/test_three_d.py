@@ -200,9 +200,11 @@ def test_3d_resume_is_bit_identical(tmp_path):
     _interrupt_and_resume(sc, 0.1, tmp_path, 0.02)
 
 
+@pytest.mark.long
 def test_3d_gradient_is_the_derivative_and_vmap_equals_single_runs():
     """Through a short 3D Sod run: ``jax.grad`` with respect to ``av_alpha`` agrees with central
-    differences, and ``jax.vmap`` over the two shifted values equals the single runs."""
+    differences, and ``jax.vmap`` over the two shifted values equals the single runs. About
+    20 s (three compiled programs of the 3D duct), outside the default run: ``pytest -m long``."""
     jax.config.update("jax_enable_x64", True)
     sc = m.scenes.shock_tube(dim=3, resolution=8)
 
