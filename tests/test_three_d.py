@@ -47,6 +47,7 @@ def test_fcc_lattice_constants_match_the_tank_lattice():
     # 12 nearest neighbours at sqrt(2) h = 1.1225 l0
     assert lattice_constants(3, 1.2, True)[2] == 12
     fluid_volume = ref.width * ref.depth * scene.options["span"]
+    # whole planes fill the block exactly: the two volumes differ by round-off only
     assert np.isclose(scene.num_fluid * c.l0**3, fluid_volume, rtol=1e-12)
 
 
@@ -63,8 +64,10 @@ def test_fcc_surface_rows_are_the_tank_rows():
     away = np.abs(x[:, 0] - ref.width / 2) < ref.width / 4  # far from the side walls
     rows = surface_rows(3, c.re_laplacian, c.re_density, True)
     for k, (_, depth, n_k) in enumerate(rows[:3]):
+        # the plane k rows down (planes are h apart, so 0.1 h picks exactly one)
         plane = fluid & away & np.isclose(x[:, 1], ref.depth - depth * c.l0, atol=0.1 * h)
         assert plane.sum() > 0, k
+        # the same lattice sum taken on the tank and on the table's half-lattice: round-off
         np.testing.assert_allclose(n[plane], n_k, rtol=1e-10)
     assert rows[0][2] == pytest.approx(0.6668, abs=1e-4)
 
