@@ -315,12 +315,24 @@ class Multigrid:
 
 @dataclasses.dataclass(frozen=True)
 class Automatic:
-    """:class:`Multigrid` for systems of more than ``threshold`` rows, :class:`Jacobi` below;
-    Jacobi at every size for a material whose system multigrid does not pay for (the gas:
-    :meth:`for_material`, which ``Config.pressure_preconditioner`` applies)."""
+    """:class:`Multigrid` for systems of more than ``threshold`` rows in 2D (``threshold_3d``
+    in 3D), :class:`Jacobi` below; Jacobi at every size for a material whose system multigrid
+    does not pay for (the gas: :meth:`for_material`, which ``Config.pressure_preconditioner``
+    applies).
+
+    The 3D threshold is higher: a 3D hierarchy's first level holds a ``(2 s + 1)^3``-point
+    stencil per cell, so building it costs more per row, while Jacobi's iterations grow with
+    the particles across the domain, ``N^(1/3)`` rather than ``N^(1/2)``. On the 3D dam break
+    the two break even near 70,000 particles (``experiments/benchmark.json``, ``three_d``).
+    """
 
     threshold: int = 8000
     multigrid: Multigrid = Multigrid()
+    threshold_3d: int = 64000
+
+    def chooses_multigrid(self, rows: int, dim: int) -> bool:
+        """Whether a system of ``rows`` rows in ``dim`` dimensions gets the multigrid."""
+        return rows > (self.threshold_3d if dim >= 3 else self.threshold)
 
     def for_material(self, material):
         """The preconditioner for a scene of ``material``: :class:`Jacobi` where multigrid
@@ -329,5 +341,6 @@ class Automatic:
         return self if getattr(material, "multigrid_pays", True) else Jacobi()
 
     def build(self, system, position, domain, l0, radius):
-        chosen = self.multigrid if system.rhs.shape[0] > self.threshold else Jacobi()
+        rows, dim = system.rhs.shape[0], position.shape[-1]
+        chosen = self.multigrid if self.chooses_multigrid(rows, dim) else Jacobi()
         return chosen.build(system, position, domain, l0, radius)

@@ -98,8 +98,12 @@ class Domain:
 class NeighborSearch:
     """A jax-md Dense neighbour list with cutoff ``cutoff`` and Verlet skin ``skin``.
 
-    The list is rebuilt inside :meth:`update` only when some particle moved more than
-    ``skin / 2`` since the last build (jax-md's ``dr_threshold``).
+    The list holds the pairs within ``cutoff + skin`` at its build and is rebuilt inside
+    :meth:`update` once some particle moved more than ``skin / 2`` since then (jax-md's
+    ``r_cutoff = cutoff``, ``dr_threshold = skin``). Two particles that each moved less than
+    ``skin / 2`` came at most ``skin`` closer, so every pair within ``cutoff`` is listed until
+    the rebuild, and no wider shell is needed: each slot of the list costs work in every pair
+    operator of every step.
     """
 
     domain: Domain
@@ -133,9 +137,9 @@ class NeighborSearch:
 
     @property
     def cell(self) -> float:
-        """The radius jax-md lists pairs within, and its cell side: ``cutoff + 2 skin``
-        (``r_cutoff = cutoff + skin`` plus ``dr_threshold = skin``)."""
-        return self.cutoff + 2 * self.skin
+        """The radius jax-md lists pairs within, and its cell side: ``cutoff + skin``
+        (``r_cutoff = cutoff`` plus ``dr_threshold = skin``)."""
+        return self.cutoff + self.skin
 
     @property
     def search_box(self) -> tuple[float, ...]:
@@ -226,13 +230,13 @@ def _neighbor_fn(domain, search_box, cutoff, skin, capacity_multiplier):
     key = (domain, search_box, cutoff, skin, capacity_multiplier)
     fn = _FN_CACHE.get(key)
     if fn is None:
-        # jax-md lists the pairs within ``r_cutoff`` and rebuilds once a particle moved
-        # ``dr_threshold / 2``; its cells are ``r_cutoff + dr_threshold`` wide, and
-        # ``search_box`` has no side under three of them (so it never searches all pairs)
+        # jax-md lists the pairs within ``r_cutoff + dr_threshold`` and rebuilds once a
+        # particle moved ``dr_threshold / 2``; its cells are ``r_cutoff + dr_threshold`` wide,
+        # and ``search_box`` has no side under three of them (so it never searches all pairs)
         fn = partition.neighbor_list(
             domain.displacement,
             np.asarray(search_box, dtype=np.float64),
-            r_cutoff=cutoff + skin,
+            r_cutoff=cutoff,
             dr_threshold=skin,
             capacity_multiplier=capacity_multiplier,
             format=partition.NeighborListFormat.Dense,

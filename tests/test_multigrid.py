@@ -197,6 +197,10 @@ def test_automatic_choice_and_bad_settings():
     for threshold, expected in ((n - 1, SMALL), (n, Jacobi())):
         chosen = applied(system, x, Automatic(threshold=threshold, multigrid=SMALL))
         np.testing.assert_array_equal(chosen, applied(system, x, expected))
+    # 3D systems switch at their own threshold (a 3D hierarchy costs more to build per row)
+    rule = Automatic(threshold=100, threshold_3d=1000)
+    assert rule.chooses_multigrid(101, 2) and not rule.chooses_multigrid(101, 3)
+    assert rule.chooses_multigrid(1001, 3) and not rule.chooses_multigrid(1000, 3)
     # the gas keeps Jacobi at every size (its Helmholtz diagonal dominates: 2-3 Jacobi
     # iterations against 4-5 of multigrid, experiments/benchmark.json); the liquid follows
     # the size rule

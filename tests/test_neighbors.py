@@ -75,9 +75,9 @@ def test_overflow_reallocation_reproduces_ample_capacity_run():
 
 @pytest.mark.parametrize("periodic", [True, False])
 def test_thin_strip_is_searched_by_cells_with_the_brute_force_pairs(periodic, monkeypatch):
-    """A strip thinner than three cells of ``cutoff + 2 skin`` (jax-md would compare all
+    """A strip thinner than three cells of ``cutoff + skin`` (jax-md would compare all
     ``N^2`` pairs) is binned on a search box padded to three cells across: the list holds
-    exactly the pairs within ``cutoff + 2 skin`` (jax-md's radius), across the periodic seam
+    exactly the pairs within ``cutoff + skin`` (the list's radius), across the periodic seam
     too, and the work per particle does not grow with the strip's length."""
     from mpsas_jax import neighbors
 
@@ -90,7 +90,7 @@ def test_thin_strip_is_searched_by_cells_with_the_brute_force_pairs(periodic, mo
     )
     monkeypatch.setattr(neighbors, "PAD_MIN_PARTICLES", 0)  # pad these small strips too
     counts = []
-    for length in (60.0, 240.0):
+    for length in (68.0, 272.0):  # 20 and 80 cells of cutoff + skin = 3.4: equal cell sides
         dom = m.Domain(box=(length, 10.0), periodic=(False, periodic))
         search = NeighborSearch(domain=dom, cutoff=cutoff, skin=skin)
         assert search.search_box[0] == length and search.search_box[1] > 3 * search.cell
@@ -105,7 +105,7 @@ def test_thin_strip_is_searched_by_cells_with_the_brute_force_pairs(periodic, mo
         d = np.asarray(jax.vmap(jax.vmap(dom.displacement, (None, 0)), (0, None))(x, x))
         r = np.sqrt((d**2).sum(-1))
         n = len(pts)
-        ref = {(i, j) for i in range(n) for j in range(n) if i != j and r[i, j] < cutoff + 2 * skin}
+        ref = {(i, j) for i in range(n) for j in range(n) if i != j and r[i, j] < cutoff + skin}
         assert got == ref
         if periodic:  # pairs across the seam y = 0 / y = 10 are found
             assert any(abs(pts[i, 1] - pts[j, 1]) > 5 for i, j in got)
@@ -122,3 +122,40 @@ def test_periodic_side_shorter_than_two_interaction_radii_is_refused():
             domain=m.Domain(box=(50.0, 5.5), periodic=(False, True)), cutoff=2.8, skin=0.3
         )
     NeighborSearch(domain=m.Domain(box=(50.0, 5.6), periodic=(False, True)), cutoff=2.8, skin=0.3)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_list_holds_every_pair_within_cutoff_until_a_particle_moves_half_the_skin(dim):
+    """The list holds the pairs within ``cutoff + skin`` at its build, no more (every slot costs
+    work in every operator), and stays complete while no particle has moved ``skin / 2``: each
+    particle moved just under ``skin / 2``, in random directions, and the pairs within ``cutoff``
+    now are all listed without a rebuild. One move past ``skin / 2`` triggers a rebuild."""
+    cutoff, skin = 0.31, 0.03
+    pts = lattice(dim, 12 if dim == 2 else 7, l0=0.1, jitter=0.2, seed=5) + 0.5
+    dom = Domain(box=(2.0,) * dim, periodic=(False,) * dim)
+    search = NeighborSearch(domain=dom, cutoff=cutoff, skin=skin)
+    x = jnp.asarray(pts)
+    nbrs = search.allocate(x)
+    r0 = np.sqrt(np.asarray(build_pairs(x, nbrs.idx, dom).r2))
+    valid = np.asarray(nbrs.idx) < len(pts)
+    assert r0[valid].max() < cutoff + skin  # the list's radius: cutoff + skin, not wider
+    rng = np.random.default_rng(6)
+    step = rng.normal(size=pts.shape)
+    step *= 0.499 * skin / np.linalg.norm(step, axis=1, keepdims=True)
+    moved = jnp.asarray(pts + step)
+    upd = jax.jit(search.update)(moved, nbrs)
+    assert np.array_equal(np.asarray(upd.reference_position), np.asarray(nbrs.reference_position))
+    got = _pair_set(upd.idx, len(pts))
+    d = np.asarray(moved[None, :, :] - moved[:, None, :])
+    r = np.sqrt((d**2).sum(-1))
+    n = len(pts)
+    ref = {(i, j) for i in range(n) for j in range(n) if i != j and r[i, j] < cutoff}
+    assert ref <= got
+    # a pair at the list's edge can close by up to skin: some pair now within the cutoff was
+    # farther than the cutoff at the build, so a list of radius cutoff alone would miss it
+    assert any(r0[i][list(np.asarray(nbrs.idx)[i]).index(j)] > cutoff for i, j in ref)
+    far = moved.at[0].add(jnp.asarray([0.51 * skin] + [0.0] * (dim - 1)))
+    rebuilt = jax.jit(search.update)(far, nbrs)
+    assert not np.array_equal(
+        np.asarray(rebuilt.reference_position), np.asarray(nbrs.reference_position)
+    )

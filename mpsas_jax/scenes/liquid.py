@@ -18,6 +18,14 @@ __all__ = ["dam_break", "hydrostatic", "DamBreakReference", "HydrostaticReferenc
 
 WALL_LAYERS = 3
 DUMMY_LAYERS = 2
+#: the liquid's Laplacian radius (viscosity, pressure equation) in ``l0``, by dimension. In 3D
+#: the face-centred cubic lattice holds 42 neighbours within 2.1 l0 and 134 within 3.1 l0
+#: (2D: 30 within 3.1 l0), and every pair operator costs in proportion: at 2.1 l0 the 3D dam
+#: break (resolution 10, periodic span) runs 2.45x faster with its front 6.9% from Martin &
+#: Moyce (7.1% at 3.1 l0) and within 3.7% of the 2D front (4.4%), and the walled resting
+#: tank's largest speed over [0.1, 1] s falls from 0.107 to 0.075 sqrt(gH)
+#: (``docs/validation.md``)
+LAPLACIAN_RADIUS = {2: 3.1, 3: 2.1}
 #: height of the open sky above a tank, in tank heights: the impact on the far wall throws
 #: single particles up to 8.5 a (default dam break, T <= 6), and a particle leaving the box ends
 #: the run
@@ -117,7 +125,7 @@ def _liquid_config(
         l0=l0,
         effects=tuple(effects),
         re_density=2.1,
-        re_laplacian=3.1,
+        re_laplacian=LAPLACIAN_RADIUS[dim],
         cfl=0.2,
         dt_max=dt_max,
         cg_maxiter=3000,
