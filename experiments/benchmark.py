@@ -3,7 +3,7 @@ pressure solve (Jacobi and multigrid side by side), the time of a step split int
 iterations, compile time, peak memory, and the CG matrix-vector product against this machine's
 memory bandwidth.
 
-    python experiments/benchmark.py            # the full study (about 15 minutes on 2 cores)
+    python experiments/benchmark.py            # the full study (about 35 minutes on 2 cores)
     python experiments/benchmark.py --quick    # small sizes only (a smoke run)
     python experiments/benchmark.py --strip-only   # the 12-row Sod strip, 100 to 1600 long
 
@@ -32,9 +32,10 @@ What is measured, per scene, size and preconditioner (``jacobi``: ``multigrid.Ja
 * ``peak_rss_mb`` (the subprocess's maximum resident set) and XLA's own memory analysis of
   the compiled chunk, beside ``resources.estimate_bytes`` (``estimate_mb``).
 * ``three_d`` (``--three-d-only`` reruns it alone): the dam break in 3D
-  (``dim=3, periodic_span=True``) and in 2D at the same resolutions 8, 10 and 12 (the same
-  particles across the column): the cost per particle-step of each, their ratio, and the
-  neighbour slots per particle.
+  (``dim=3, periodic_span=True``) and in 2D at the same resolutions 8, 10, 14, 20 and 26
+  (the same particles across the column): the cost per particle-step of each, their ratio,
+  and the neighbour slots per particle; in 3D with either preconditioner (where they break
+  even sets ``Automatic.threshold_3d``).
 
 PySPH's dam break side by side with the project's is ``pysph_comparison.py``.
 """
@@ -75,7 +76,7 @@ PRECONDITIONERS = ("jacobi", "multigrid")
 # the search pads its box (NeighborSearch.search_box); the cost per particle-step must stay flat
 STRIP = [dict(resolution=r) for r in (100, 200, 400, 800, 1600)]
 # the dam break in 2D and 3D at the same particles across the column
-THREE_D = [8, 10, 12]
+THREE_D = [8, 10, 14, 20, 26]
 
 
 def device_info():
@@ -319,14 +320,25 @@ def _levels(name, levels, steps):
 
 
 def three_d(steps):
-    """The dam break in 3D (periodic span) and 2D at each resolution of :data:`THREE_D`."""
+    """The dam break in 3D (periodic span) and 2D at each resolution of :data:`THREE_D`; in 3D
+    with either preconditioner (``3d_jacobi``, ``3d_multigrid``), and as ``3d`` the one
+    ``multigrid.Automatic`` picks for that size."""
+    from mpsas_jax.multigrid import Automatic
+
     rows = []
     for res in THREE_D:
-        pair = {}
-        for dim, kw in ((2, {}), (3, dict(dim=3, periodic_span=True))):
-            pair[f"{dim}d"] = _levels("dam_break", [dict(resolution=res, **kw)], steps)[0]
+        pair = {"2d": _levels("dam_break", [dict(resolution=res)], steps)[0]}
+        for name in PRECONDITIONERS:
+            kw = dict(resolution=res, dim=3, periodic_span=True, preconditioner=name)
+            pair[f"3d_{name}"] = _levels("dam_break", [kw], steps)[0]
+        n3 = pair["3d_jacobi"].get("num_particles", 0)
+        pair["3d"] = pair["3d_multigrid" if Automatic().chooses_multigrid(n3, 3) else "3d_jacobi"]
         ok = all("error" not in r for r in pair.values())
-        us = {k: 1e6 * r["wall_s"] / (r["steps"] * r["num_particles"]) for k, r in pair.items()}
+        us = (
+            {k: 1e6 * r["wall_s"] / (r["steps"] * r["num_particles"]) for k, r in pair.items()}
+            if ok
+            else None
+        )
         rows.append(
             dict(
                 resolution=res,
@@ -346,8 +358,12 @@ def three_d(steps):
 def _three_d_panel(ax, rows):
     rows = [r for r in rows if r["cost_ratio_3d_over_2d"] is not None]
     res = [r["resolution"] for r in rows]
-    for key, label in (("2d", "2D"), ("3d", "3D (periodic span)")):
-        ax.plot(res, [r["us_per_particle_step"][key] for r in rows], "o-", label=label)
+    for key, label, style in (
+        ("2d", "2D", "o-"),
+        ("3d_jacobi", "3D, Jacobi", "s-"),
+        ("3d_multigrid", "3D, multigrid", "^--"),
+    ):
+        ax.plot(res, [r["us_per_particle_step"][key] for r in rows], style, label=label)
     ax.set(
         xlabel="dam-break resolution (particles across the column)",
         ylabel="µs per particle-step",

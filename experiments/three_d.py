@@ -16,7 +16,7 @@ Each case runs in its own process, so that its peak resident memory can be set b
 Every run is timed after a short run that compiles it; the cost per particle-step (all
 particles, walls included) of the 3D runs is set beside the 2D one. Writes
 ``experiments/three_d.json``, ``three_d.png`` and ``three_d_dam_break.png`` (the 3D dam break:
-mid-span slices and the fluid in perspective). About 35 minutes on a 2-core CPU
+mid-span slices and the fluid in perspective). About 13 minutes on a 2-core CPU
 (float64)::
 
     python experiments/three_d.py [--plot-only] [--case tank|dam_break|dam_break_fine|sod]

@@ -323,7 +323,8 @@ class Automatic:
     The 3D threshold is higher: a 3D hierarchy's first level holds a ``(2 s + 1)^3``-point
     stencil per cell, so building it costs more per row, while Jacobi's iterations grow with
     the particles across the domain, ``N^(1/3)`` rather than ``N^(1/2)``. On the 3D dam break
-    the two break even near 70,000 particles (``experiments/benchmark.json``, ``three_d``).
+    Jacobi is the faster up to about 46,000 particles (the two within 4% there) and multigrid
+    23% faster at 95,570 (``experiments/benchmark.json``, ``three_d``).
     """
 
     threshold: int = 8000

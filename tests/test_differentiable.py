@@ -8,6 +8,7 @@ quotient has converged, and AD must agree with both.
 """
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -83,6 +84,9 @@ def _check(ad, fd, bound, label):
             assert abs(g - f) <= bound * abs(f), (name, g, f)
 
 
+# about 50 s: with ``pytest -m long`` (the Cullen & Dehnen gradient check in test_switch.py
+# runs the same adaptive gas adjoint in the default run)
+@pytest.mark.long
 def test_adaptive_gas_gradient_is_the_derivative_of_the_run():
     """Sod (50 particles along the tube, adaptive steps: CFL, force limit and the split of the
     last steps) to t = 0.03: jax.grad of the density error with respect to alpha, beta and
@@ -113,52 +117,49 @@ def test_adaptive_gas_gradient_is_the_derivative_of_the_run():
 LIQUID_STEPS = {"gravity": 5e-5, "viscosity": 1e-2, "sound_speed": 1e-4}
 
 
-@pytest.fixture(scope="module")
-def liquid_gradients():
+def _liquid_case(label):
     """A short dam break (resolution 10, t = 0.05 s, 44 steps: flagged free-surface rows,
-    Neumann wall rows, collisions, the CG adjoint) and a small resting tank with the
+    Neumann wall rows, collisions, the CG adjoint) or a small resting tank with the
     extrapolated surface and the corrected projection (t = 0.02 s: surface values from the
     last step's gradient, the Robin diagonal, the corrected projection)."""
-    out = {}
-    for label, sc, t_end in (
-        ("dam break", m.scenes.dam_break(resolution=10), 0.05),
-        (
-            "tank",
-            m.scenes.hydrostatic(
-                resolution=8,
-                width=0.1,
-                depth=0.1,
-                surface="extrapolated",
-                corrected_projection=True,
-            ),
-            0.02,
-        ),
-    ):
-        sc = dataclasses.replace(sc, config=sc.config.replace(cg_tol=1e-12))
-        names = ("gravity", "viscosity", "sound_speed")
-
-        def measure(state):
-            fluid = state.kind == m.FLUID
-            q = state.position[..., 0] + state.position[..., 1] + 1e-4 * state.pressure
-            return jnp.sum(jnp.where(fluid, q, 0.0), -1) / jnp.sum(fluid, -1)
-
-        def loss(vals, sc=sc, t_end=t_end, measure=measure, names=names):
-            p = sc.params
-            for name, v in zip(names, vals):
-                p = _with(p, name, v)
-            return measure(m.simulate(sc, t_end, params=p).state)
-
-        v0 = tuple(_value(sc.params, n) for n in names)
-        grads = jax.grad(loss)(v0)
-        out[label] = (
-            dict(zip(names, grads)),
-            _central_differences(sc, t_end, sc.params, names, LIQUID_STEPS, measure),
-        )
-    return out
+    if label == "dam break":
+        return m.scenes.dam_break(resolution=10), 0.05
+    tank = m.scenes.hydrostatic(
+        resolution=8, width=0.1, depth=0.1, surface="extrapolated", corrected_projection=True
+    )
+    return tank, 0.02
 
 
-@pytest.mark.parametrize("label", ["dam break", "tank"])
-def test_liquid_gradients_match_central_differences(liquid_gradients, label):
+@functools.cache
+def liquid_gradients(label):
+    """``(AD, central differences)`` of the liquid's parameters for :func:`_liquid_case`."""
+    sc, t_end = _liquid_case(label)
+    sc = dataclasses.replace(sc, config=sc.config.replace(cg_tol=1e-12))
+    names = ("gravity", "viscosity", "sound_speed")
+
+    def measure(state):
+        fluid = state.kind == m.FLUID
+        q = state.position[..., 0] + state.position[..., 1] + 1e-4 * state.pressure
+        return jnp.sum(jnp.where(fluid, q, 0.0), -1) / jnp.sum(fluid, -1)
+
+    def loss(vals, sc=sc, t_end=t_end, measure=measure, names=names):
+        p = sc.params
+        for name, v in zip(names, vals):
+            p = _with(p, name, v)
+        return measure(m.simulate(sc, t_end, params=p).state)
+
+    v0 = tuple(_value(sc.params, n) for n in names)
+    grads = jax.grad(loss)(v0)
+    return (
+        dict(zip(names, grads)),
+        _central_differences(sc, t_end, sc.params, names, LIQUID_STEPS, measure),
+    )
+
+
+# the dam break's case (about 80 s) runs with ``pytest -m long``, keeping the default run
+# under 12 minutes; the tank's exercises the same adjoint with the extrapolated surface
+@pytest.mark.parametrize("label", [pytest.param("dam break", marks=pytest.mark.long), "tank"])
+def test_liquid_gradients_match_central_differences(label):
     """Gravity, viscosity and sound speed of the liquid, through positions and pressure: AD
     agrees with central differences at h and h/2, h = 5e-5 relative for gravity, 1e-4 for the
     sound speed and 1e-2 for the viscosity (whose effect on the measure at 1e-4, 1e-11, is
@@ -171,7 +172,7 @@ def test_liquid_gradients_match_central_differences(liquid_gradients, label):
     collision): at h = 1e-3 relative the dam break's gravity difference is 9% off. Every one
     of these gradients was NaN before (the wall normal's norm at zero had an infinite
     derivative)."""
-    ad, fd = liquid_gradients[label]
+    ad, fd = liquid_gradients(label)
     for name, g in ad.items():
         assert np.isfinite(float(g)), name
     _check(ad, fd, 1.7e-5, label)

@@ -11,7 +11,17 @@ nbclient = pytest.importorskip("nbclient")
 NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("*.ipynb"))
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+#: notebooks run only with ``pytest -m long`` (about 55 s each; what they call is tested
+#: apart: ``test_sweep.py``, ``test_differentiable.py``, ``test_effects.py``), keeping the
+#: default run under 12 minutes
+LONG_NOTEBOOKS = {"tuning_and_sweeps", "effects"}
+
+
+@pytest.mark.parametrize(
+    "path",
+    [pytest.param(p, marks=pytest.mark.long) if p.stem in LONG_NOTEBOOKS else p for p in NOTEBOOKS],
+    ids=[p.stem for p in NOTEBOOKS],
+)
 def test_notebook_runs(path, monkeypatch):
     monkeypatch.setenv("MPSAS_NB_SIZE", "small")
     monkeypatch.setenv("MPSAS_PROGRESS", "0")  # no bars in the executed test notebooks

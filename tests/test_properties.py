@@ -116,6 +116,7 @@ def test_strong_shock_reflection_at_a_closed_end_stays_in_the_tube():
     assert abs(total_energy(s) / total_energy(sc.state) - 1) < 0.01
 
 
+@pytest.mark.long  # about 25 s; float32 runs of every scene kind stay in the default run
 def test_float32_agrees_with_float64_on_sod():
     """Default Sod at t = 0.2 in both precisions. Measured: mean |rho32 - rho64| 2.2e-3 over the
     gas, L1(rho) 0.01223 (float32) and 0.01122 (float64); float32 is the noisier of the two

@@ -118,7 +118,11 @@ HARD = {
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", list(HARD))
+@pytest.mark.parametrize(
+    "name",
+    # the shock collision (about 45 s) runs with ``pytest -m long``
+    [pytest.param(n, marks=pytest.mark.long) if n == "toro5_shock_collision" else n for n in HARD],
+)
 def test_hard_case_stays_stable(name):
     """Finite, positive, mass exact, every CG solve converged; where closed, energy within
     1.5x its measured change; the blast waves' shocks within 0.8% of their travel (1.5x the

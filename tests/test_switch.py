@@ -75,8 +75,12 @@ def test_cullen_dehnen_gradient_is_the_derivative_of_the_run():
     error with respect to ``alpha_max`` and the decay constant agrees with central differences
     at h = 1e-4 and 5e-5 relative (the switch's ``max`` and ``where`` are piecewise smooth; a
     difference step that crossed one of their kinks would show). Measured relative
-    differences: alpha_max 2.8e-10 and 1.3e-9, decay 1.7e-9 at both steps; held to 2.6e-9
-    (1.5x). Started at ``alpha = 1`` instead, 25 particles keep ``alpha`` above ``alpha_max``
+    differences: alpha_max 1.9e-10 and 1.5e-9, held to 2.6e-9 (1.5x). The decay's
+    difference quotient sits at the round-off floor of the measure: one ulp of the density
+    error over ``2 h`` is 6.2e-9 of the derivative at h = 1e-4 and 1.2e-8 at 5e-5, and the
+    quotient scatters by up to 6 such ulps between steps (1.7e-9, 1.5e-8 at the test's steps;
+    1.8e-8 at 2e-4, 1.1e-7 at 2.5e-5); it is held to 2.6e-9 plus 8 ulps over ``2 h``. Started
+    at ``alpha = 1`` instead, 25 particles keep ``alpha`` above ``alpha_max``
     through t = 0.03 (the decay's derivative is exactly 0). Without a floor under the shear
     limiter's denominator the gradient was NaN (0/0 at rest)."""
     from test_differentiable import _central_differences, _check, _density_error, _value, _with
@@ -95,4 +99,8 @@ def test_cullen_dehnen_gradient_is_the_derivative_of_the_run():
 
     ad = dict(zip(names, jax.grad(loss)(tuple(_value(sc.params, n) for n in names))))
     fd = _central_differences(sc, t_end, sc.params, names, 1e-4, err)
-    _check(ad, fd, 2.6e-9, "Sod, Cullen & Dehnen")
+    _check(ad, {"av_alpha": fd["av_alpha"]}, 2.6e-9, "Sod, Cullen & Dehnen")
+    g, value = float(ad["av_decay"]), _value(sc.params, "av_decay")
+    ulp = np.finfo(np.float64).eps * abs(float(loss((_value(sc.params, "av_alpha"), value))))
+    for f, h in zip(fd["av_decay"], (1e-4 * value, 5e-5 * value)):
+        assert abs(g - f) <= 2.6e-9 * abs(f) + 8 * ulp / (2 * h), (g, f, h)
