@@ -343,7 +343,7 @@ def three_d(steps):
             dict(
                 resolution=res,
                 **pair,
-                us_per_particle_step=us if ok else None,
+                us_per_particle_step=us,
                 cost_ratio_3d_over_2d=us["3d"] / us["2d"] if ok else None,
                 slots_ratio_3d_over_2d=(
                     pair["3d"]["neighbor_capacity"] / pair["2d"]["neighbor_capacity"]
