@@ -1,6 +1,8 @@
 """The 3D scenes: the face-centred cubic lattice's constants, a resting tank, a dam break and
 Sod's problem in a duct, their pictures and files, and the errors of bad 3D input."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -72,6 +74,30 @@ def test_fcc_surface_rows_are_the_tank_rows():
     assert rows[0][2] == pytest.approx(0.6668, abs=1e-4)
 
 
+@pytest.mark.parametrize("dim", [2, 3])
+def test_flagged_surface_marks_the_top_row_only(dim):
+    """A resting tank's flagged surface (``FreeSurface`` with the scene's ``beta``) is its top
+    row of fluid particles, in 2D and in 3D; Koshizuka & Oka's 0.97 would flag the second
+    plane of the face-centred cubic lattice too (0.955 n0)."""
+    if dim == 3:
+        scene = m.scenes.hydrostatic(dim=3, resolution=8, periodic_span=True)
+    else:
+        scene = m.scenes.hydrostatic(resolution=10)
+    c, ref = scene.config, scene.reference
+    fs = c.get(m.effects.FreeSurface)
+    assert fs.beta == pytest.approx(0.97 if dim == 2 else 0.9326, abs=1e-4)
+    w = ops.pair_weights(_pairs(scene), c.re_density * c.l0)
+    kind = jnp.asarray(scene.state.kind)
+    x = np.asarray(scene.state.position)
+    fluid = np.asarray(kind) == m.FLUID
+    top = x[:, 1] > x[fluid, 1].max() - 0.1 * c.l0
+    away = np.abs(x[:, 0] - ref.width / 2) < ref.width / 2 - 3 * c.l0  # from the side walls
+    flags = np.asarray(fs.flags(c, w, kind))
+    np.testing.assert_array_equal(flags[fluid & away], top[fluid & away])
+    second = np.asarray(dataclasses.replace(fs, beta=0.97).flags(c, w, kind))[fluid & away]
+    assert second.sum() == (top[fluid & away].sum() if dim == 2 else 2 * top[fluid & away].sum())
+
+
 @pytest.fixture(scope="module")
 def tank_run():
     jax.config.update("jax_enable_x64", True)
@@ -89,10 +115,10 @@ def test_3d_tank_stays_at_rest(tank_run):
     ratio = [bottom_pressure(f, scene) / hydrostatic_bottom_pressure(f, scene) for f in late]
     speed = max(np.abs(np.asarray(f.velocity)[fluid]).max() for f in r.frames)
     speed /= np.sqrt(ref.g * ref.depth)
-    # measured: the bottom row within 3.3% of hydrostatic from 0.1 s, and speeds up to 0.067
+    # measured: the bottom row within 3.2% of hydrostatic from 0.1 s, and speeds up to 0.069
     # sqrt(gH); held to 1.5x both. The top plane's p = 0 puts the surface half a plane low,
     # 1/15 of the head at 8 planes: the bottom row's error is of that order
-    assert np.max(np.abs(np.array(ratio) - 1.0)) < 0.049
+    assert np.max(np.abs(np.array(ratio) - 1.0)) < 0.047
     assert speed < 0.10
     assert np.asarray(r.state.position).shape[1] == 3
 
@@ -112,11 +138,11 @@ def test_3d_dam_break_front_follows_experiment():
         times[dim] = np.array([float(f.time) for f in r.frames])
         fronts[dim] = np.array([dam_break_front(f, scene) for f in r.frames])
     n = min(len(fronts[2]), len(fronts[3]))
-    # measured: the fronts 3.4% apart at most, the 3D one 4.2% from experiment on average (2D:
+    # measured: the fronts 3.6% apart at most, the 3D one 4.5% from experiment on average (2D:
     # 2.1%) at this coarse resolution (82 fluid particles in 2D); held to 1.5x
-    assert np.max(np.abs(fronts[3][:n] - fronts[2][:n]) / fronts[2][:n]) < 0.051
+    assert np.max(np.abs(fronts[3][:n] - fronts[2][:n]) / fronts[2][:n]) < 0.054
     dev = front_deviation(times[3], fronts[3], scenes[3].reference)["mean_relative_deviation"]
-    assert dev < 0.063
+    assert dev < 0.067
 
 
 @pytest.mark.long
@@ -241,7 +267,7 @@ def test_3d_walled_tank_holds_its_water():
     ratio = [bottom_pressure(f, scene) / hydrostatic_bottom_pressure(f, scene) for f in late]
     speed = max(np.abs(np.asarray(f.velocity)[fluid]).max() for f in r.frames)
     x = np.asarray(r.state.position)[fluid]
-    # measured: the bottom row within 7.6% from 0.1 s, speeds up to 0.085 sqrt(gH) (108 fluid
+    # measured: the bottom row within 7.3% from 0.1 s, speeds up to 0.086 sqrt(gH) (108 fluid
     # particles); held to 1.5x. With p = 0 on the top plane the surface sits half a plane low,
     # 1/11 of the head at 6 planes (9%): at this depth that sets the bottom row's error
     assert np.max(np.abs(np.array(ratio) - 1.0)) < 0.11

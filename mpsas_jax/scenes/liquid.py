@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
 from .. import effects as fx
 from ..config import Config
+from ..kernel import surface_rows
 from ..multigrid import Automatic
 from ..neighbors import Domain
 from ..resources import check_memory
@@ -26,6 +28,8 @@ DUMMY_LAYERS = 2
 #: tank's largest speed over [0.1, 1] s falls from 0.107 to 0.075 sqrt(gH)
 #: (``docs/validation.md``)
 LAPLACIAN_RADIUS = {2: 3.1, 3: 2.1}
+#: the liquid's number-density (and gradient) radius in ``l0``
+RE_DENSITY = 2.1
 #: height of the open sky above a tank, in tank heights: the impact on the far wall throws
 #: single particles up to 8.5 a (default dam break, T <= 6), and a particle leaving the box ends
 #: the run
@@ -56,6 +60,27 @@ class HydrostaticReference:
     depth: float
     g: float
     rho: float
+
+
+@functools.cache
+def surface_beta(dim: int) -> float:
+    """The flagged surface's number-density threshold ``beta`` (:class:`FreeSurface`), so that
+    a flat surface flags its top row of particles only.
+
+    In 2D it is Koshizuka & Oka's 0.97: on the hexagonal lattice the top row has 0.647 n0 and
+    the second 0.980 n0, so 0.97 lies below the second row by half that row's deficit. On the
+    face-centred cubic lattice the second plane has 0.955 n0 (``surface_rows``), so 0.97 flags
+    two planes of the starting lattice, and ``p = 0`` reaches 0.79 l0 down until the top
+    planes have sunk far enough to compress the second. The 3D tank at 12 planes then starts
+    6.4% below hydrostatic at the bottom and its top plane falls to 0.076 ``sqrt(g H)`` (0.3%
+    and 0.053 with this threshold, periodic span), and the 3D dam break's front trails the 2D
+    one by up to 3.7% at resolution 10 (1.9%). The same rule, ``1 - 1.5 (1 - n_1/n0)``, gives
+    0.933 there (``docs/validation.md``, three dimensions).
+    """
+    if dim == 2:
+        return 0.97
+    n_1 = surface_rows(3, LAPLACIAN_RADIUS[3], RE_DENSITY, True)[1][2]
+    return float(1.0 - 1.5 * (1.0 - n_1))
 
 
 #: the free-surface models a liquid scene may use (``surface=``)
@@ -110,7 +135,7 @@ def _liquid_config(
         surface_term = fx.ExtrapolatedSurface()
     else:
         liquid = fx.Liquid(corrected_projection=corrected_projection)
-        surface_term = fx.FreeSurface()
+        surface_term = fx.FreeSurface(beta=surface_beta(dim))
     effects = [
         liquid,
         fx.Gravity(),
@@ -124,7 +149,7 @@ def _liquid_config(
         dim=dim,
         l0=l0,
         effects=tuple(effects),
-        re_density=2.1,
+        re_density=RE_DENSITY,
         re_laplacian=LAPLACIAN_RADIUS[dim],
         cfl=0.2,
         dt_max=dt_max,
