@@ -4,8 +4,9 @@ Each case runs in its own process, so that its peak resident memory can be set b
 ``resources.estimate_bytes`` for the same particles:
 
 * ``tank``: ``hydrostatic(dim=3, resolution=12)`` with walls on every side, and with a
-  periodic span, for 1 s, sampled every 0.01 s: the bottom-row pressure over
-  ``rho g (H - y_b)`` and the largest speed over ``sqrt(g H)``;
+  periodic span, each with the flagged surface (the default) and as the quiet tank
+  (``surface="extrapolated", corrected_projection=True``), for 1 s, sampled every 0.01 s: the
+  bottom-row pressure over ``rho g (H - y_b)`` and the largest speed over ``sqrt(g H)``;
 * ``dam_break``: ``dam_break(dim=3, resolution=10, periodic_span=True)`` (the column spans the
   tank) and the 2D ``dam_break(resolution=10)`` to ``T = 2.8``: each front's deviation from
   Martin & Moyce (``validation.front_deviation``) and the largest ``|Z_3D - Z_2D| / Z_2D``;
@@ -89,6 +90,11 @@ def memory_record(scene) -> dict:
 def tank() -> dict:
     out = tank_run(m.scenes.hydrostatic(dim=3, resolution=12))
     out["periodic_span"] = tank_run(m.scenes.hydrostatic(dim=3, resolution=12, periodic_span=True))
+    quiet = dict(surface="extrapolated", corrected_projection=True)
+    out["quiet"] = tank_run(m.scenes.hydrostatic(dim=3, resolution=12, **quiet))
+    out["quiet_periodic_span"] = tank_run(
+        m.scenes.hydrostatic(dim=3, resolution=12, periodic_span=True, **quiet)
+    )
     return out
 
 
@@ -223,6 +229,10 @@ def plot(data):
             q = d["periodic_span"]
             ax.plot(q["times"], np.array(q["max_speed_over_sqrt_gH"]) * 10, "--",
                     label="10 × max|u| / √(gH), periodic span")  # fmt: skip
+        if "quiet" in d:
+            q = d["quiet"]
+            ax.plot(q["times"], np.array(q["max_speed_over_sqrt_gH"]) * 10, "-",
+                    label="10 × max|u| / √(gH), extrapolated surface")  # fmt: skip
         ax.axhspan(0.95, 1.05, color="0.9", label="±5%")
         ax.axhline(0.5, color="r", lw=0.8, ls=":", label="speed bound 0.05 (×10)")
         ax.set_xlabel("t (s)")

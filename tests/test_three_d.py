@@ -276,3 +276,28 @@ def test_3d_walled_tank_holds_its_water():
         (x[:, 0] > 0) & (x[:, 0] < ref.width) & (x[:, 2] > 0) & (x[:, 2] < scene.options["span"])
     )
     assert inside.all() and (x[:, 1] > 0).all()
+
+
+def test_3d_quiet_tank_stays_below_five_hundredths_for_one_second():
+    """The quiet tank in 3D (``surface="extrapolated", corrected_projection=True``), 6 planes
+    deep with walls on every side, sampled at every step for 1 s: the largest speed stays below
+    the 0.05 ``sqrt(gH)`` of a resting tank, and the bottom row at its hydrostatic pressure."""
+    jax.config.update("jax_enable_x64", True)
+    scene = m.scenes.hydrostatic(
+        dim=3, resolution=6, surface="extrapolated", corrected_projection=True
+    )
+    r = m.simulate(scene, 1.0, save_every=1e-9, chunk_steps=50, progress=False)
+    ref = scene.reference
+    fluid = np.asarray(scene.state.kind) == m.FLUID
+    speed = max(np.sqrt((np.asarray(f.velocity)[fluid] ** 2).sum(-1)).max() for f in r.frames)
+    speed /= np.sqrt(ref.g * ref.depth)
+    late = [f for f in r.frames if float(f.time) >= 0.1]
+    ratio = np.array(
+        [bottom_pressure(f, scene) / hydrostatic_bottom_pressure(f, scene) for f in late]
+    )
+    # measured over 168 steps: the largest speed 0.047 sqrt(gH) (at 0.68 s; the flagged surface
+    # passes 0.086 by 0.3 s), the bottom row within 3.6% of hydrostatic from 0.1 s. The speed
+    # is held to the resting tank's 0.05, only 1.06x the measured value: a quiet 3D tank is the
+    # claim; the pressure to 1.5x
+    assert speed < 0.05
+    assert np.max(np.abs(ratio - 1.0)) < 0.055

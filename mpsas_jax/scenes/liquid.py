@@ -25,8 +25,8 @@ DUMMY_LAYERS = 2
 #: (2D: 30 within 3.1 l0), and every pair operator costs in proportion: at 2.1 l0 the 3D dam
 #: break (resolution 10, periodic span) runs 2.45x faster with its front 6.9% from Martin &
 #: Moyce (7.1% at 3.1 l0) and within 3.7% of the 2D front (4.4%), and the walled resting
-#: tank's largest speed over [0.1, 1] s falls from 0.107 to 0.075 sqrt(gH)
-#: (``docs/validation.md``)
+#: tank's largest speed over [0.1, 1] s falls from 0.107 to 0.075 sqrt(gH) (measured with the
+#: surface threshold 0.97; ``docs/validation.md``)
 LAPLACIAN_RADIUS = {2: 3.1, 3: 2.1}
 #: the liquid's number-density (and gradient) radius in ``l0``
 RE_DENSITY = 2.1
