@@ -111,8 +111,11 @@ def test_sedov_shock_radius_approaches_the_similarity_solution(sedov_run):
     assert err[0.1] < err[0.05]
 
 
+@pytest.mark.long
 def test_noh_implosion_forms_the_plateau_and_stays_positive():
-    """Noh's implosion at 20 spacings per unit length (1,457 particles) to t = 0.6.
+    """Noh's implosion at 20 spacings per unit length (1,457 particles) to t = 0.6. About a
+    minute (the compressed gas holds 16 times the neighbours), outside the default run:
+    ``pytest -m long``.
 
     Measured: the shock radius 11% beyond ``t/3`` (it is 4.8 spacings out; held to 16%),
     the density over 0.25 < r/R_s < 0.75 13.0 against the exact 16 (19% low: held to 24%),

@@ -14,7 +14,7 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("
 #: notebooks run only with ``pytest -m long`` (about 55 s each; what they call is tested
 #: apart: ``test_sweep.py``, ``test_differentiable.py``, ``test_effects.py``), keeping the
 #: default run under 12 minutes
-LONG_NOTEBOOKS = {"tuning_and_sweeps", "effects"}
+LONG_NOTEBOOKS = {"tuning_and_sweeps", "effects", "shock_tubes"}
 
 
 @pytest.mark.parametrize(
