@@ -11,8 +11,9 @@ nbclient = pytest.importorskip("nbclient")
 NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("*.ipynb"))
 
 
-#: notebooks run only with ``pytest -m long`` (about 55 s each; what they call is tested
-#: apart: ``test_sweep.py``, ``test_differentiable.py``, ``test_effects.py``), keeping the
+#: notebooks run only with ``pytest -m long`` (45-55 s each; what they call is tested
+#: apart: ``test_sweep.py``, ``test_differentiable.py``, ``test_effects.py``,
+#: ``test_shock_tube.py``), keeping the
 #: default run under 12 minutes
 LONG_NOTEBOOKS = {"tuning_and_sweeps", "effects", "shock_tubes"}
 
