@@ -19,9 +19,11 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax_md import partition
 
 from .caches import BoundedCache
+from .jaxmd import partition as _partition
+
+partition = _partition()
 
 __all__ = ["Domain", "NeighborSearch", "Pairs", "build_pairs", "slot_sum"]
 

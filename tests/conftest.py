@@ -10,6 +10,10 @@ import tempfile
 if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="mpsas-jax-tests-")
     os.environ["MPSAS_TESTS_OWN_CACHE"] = os.environ["JAX_COMPILATION_CACHE_DIR"]
+# every program, not only those that took a second or more to compile: the modules release
+# JAX's in-memory caches as they end (below), and the small programs many tests share would
+# otherwise be compiled again in each
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
@@ -50,26 +54,28 @@ def _release_compiled_programs():
 # the two workers of ``pytest -n 2 --dist loadfile`` take files in this order, so that no long
 # file starts last while the other worker idles. Files not listed run after these.
 _FILE_SECONDS = {
-    "test_differentiable.py": 195,
-    "test_notebooks.py": 150,
-    "test_shock_tube.py": 125,
-    "test_cli.py": 85,
-    "test_properties.py": 80,
-    "test_blast.py": 75,
-    "test_operators.py": 75,
-    "test_sweep.py": 65,
-    "test_extrapolated_surface.py": 60,
-    "test_switch.py": 55,
-    "test_neighbors.py": 45,
-    "test_liquid.py": 40,
-    "test_checkpoint.py": 40,
+    "test_differentiable.py": 135,
+    "test_cli.py": 100,
+    "test_multigrid.py": 100,
+    "test_shock_tube.py": 100,
+    "test_three_d.py": 80,
+    "test_operators.py": 70,
+    "test_checkpoint.py": 70,
+    "test_extrapolated_surface.py": 65,
+    "test_neighbors.py": 60,
+    "test_properties.py": 50,
+    "test_sweep.py": 45,
+    "test_liquid.py": 45,
     "test_acoustics.py": 35,
+    "test_pressure.py": 30,
+    "test_extending.py": 30,
     "test_state.py": 30,
     "test_recompilation.py": 25,
+    "test_notebooks.py": 25,
     "test_timestep.py": 25,
-    "test_pressure.py": 25,
-    "test_extending.py": 20,
     "test_effects.py": 20,
+    "test_blast.py": 20,
+    "test_switch.py": 20,
 }
 
 

@@ -156,13 +156,16 @@ def test_the_main_job_runs(tmp_path):
 
 
 def test_final_npz_gives_the_sod_error_directly(tmp_path):
-    """``mpsas run shock_tube``'s final.npz fed straight into the exact solution (no shift,
-    no package helper) gives the documented L1(rho) of the default Sod run (0.0112)."""
+    """``mpsas run shock_tube --set resolution=50``'s final.npz fed straight into the exact
+    solution (no shift, no package helper) gives the documented L1(rho) of Sod at 50
+    particles along the tube (0.0172; the default resolution's 0.0112 is checked in
+    tests/test_shock_tube.py)."""
     from mpsas_jax.io import load_state
     from mpsas_jax.riemann import RiemannProblem, sample
 
     out = tmp_path / "sod"
-    assert main(["run", "shock_tube", "--out", str(out), "--frames", "1"]) == 0
+    args = ["run", "shock_tube", "--set", "resolution=50", "--out", str(out), "--frames", "1"]
+    assert main(args) == 0
     st = load_state(out / "final.npz")
     x = np.asarray(st.position)[:, 0]
     fluid = (np.asarray(st.kind) == m.FLUID) & (x >= 0) & (x <= 1)
@@ -171,8 +174,9 @@ def test_final_npz_gives_the_sod_error_directly(tmp_path):
     )[0]
     l1 = float(np.mean(np.abs(np.asarray(st.density)[fluid] - rho_exact)))
     print(f"L1(rho) from final.npz {l1:.5f}")
-    # measured 0.011225; 3% above it catches a slip well below the 20% the net is for
-    assert l1 <= 0.0116
+    # measured 0.017221 (as the package's own run at 50); 3% above it catches a slip well below
+    # the 20% the net is for
+    assert l1 <= 0.01774
     assert json.loads((out / "summary.json").read_text())["errors"]["l1_density"] == pytest.approx(
         l1
     )

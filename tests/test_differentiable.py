@@ -84,8 +84,9 @@ def _check(ad, fd, bound, label):
             assert abs(g - f) <= bound * abs(f), (name, g, f)
 
 
-# about 50 s: with ``pytest -m long`` (the Cullen & Dehnen gradient check in test_switch.py
-# runs the same adaptive gas adjoint in the default run)
+# about 50 s: with ``pytest -m long`` (as the Cullen & Dehnen gradient check in test_switch.py;
+# the default run checks the gas's adjoint of adaptive steps on the drag example of
+# tests/test_extending.py)
 @pytest.mark.long
 def test_adaptive_gas_gradient_is_the_derivative_of_the_run():
     """Sod (50 particles along the tube, adaptive steps: CFL, force limit and the split of the

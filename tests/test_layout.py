@@ -3,6 +3,8 @@ function or module grows past the size a reader can take in (the aim is 60 and 4
 limits here are 100 and 500)."""
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent / "mpsas_jax"
@@ -68,3 +70,32 @@ def test_functions_and_modules_stay_small():
                     long_functions.append((f"{name}.{node.name}", n))
     assert not long_modules, long_modules
     assert not long_functions, long_functions
+
+
+_IMPORT_CHECK = """
+import sys
+import mpsas_jax
+loaded = sorted(k for k in sys.modules if k.startswith("jax_md"))
+assert "jax_md.rigid_body" not in loaded, loaded
+import jax_md
+from jax_md import simulate
+assert callable(jax_md.energy.soft_sphere) and callable(simulate.nve)
+try:
+    jax_md.no_such_module
+except AttributeError:
+    print("OK", loaded)
+"""
+
+
+def test_import_loads_only_jax_md_partition():
+    """``import mpsas_jax`` loads jax-md's neighbour lists and what they need, not the whole
+    package (its ``rigid_body`` module compiles about 120 XLA programs at import: 8-9 s on a
+    2-core CPU); the rest of jax-md still imports on first use."""
+    out = subprocess.run(
+        [sys.executable, "-c", _IMPORT_CHECK], capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert (
+        "OK ['jax_md', 'jax_md.dataclasses', 'jax_md.partition', 'jax_md.space', 'jax_md.util']"
+        in out.stdout
+    )

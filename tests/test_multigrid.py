@@ -168,6 +168,8 @@ def test_vmapped_multigrid_solves_equal_single_ones():
         assert gap <= 4e-13 * np.abs(single).max(), gap / np.abs(single).max()
 
 
+# about 20 s: with ``pytest -m long``; the solves themselves are checked against dense ones above
+@pytest.mark.long
 def test_dam_break_with_multigrid_runs_as_with_jacobi():
     """The dam break at resolution 20 to t = 0.05 s with either preconditioner: the same run
     within the CG tolerance's reach."""

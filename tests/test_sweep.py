@@ -83,6 +83,8 @@ _MULTI = textwrap.dedent(
 )
 
 
+# about 30 s (a fresh process with two host devices): with ``pytest -m long``
+@pytest.mark.long
 def test_sweep_shards_over_two_cpu_devices():
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
     env["JAX_PLATFORMS"] = "cpu"

@@ -69,6 +69,10 @@ def test_switch_argument_is_checked():
         m.effects.ArtificialViscosity(switch="cullen")
 
 
+# about 45 s: with ``pytest -m long``; the default run checks a gas gradient against differences
+# in tests/test_extending.py (the drag example, the default switch) and the liquid's in
+# tests/test_differentiable.py
+@pytest.mark.long
 def test_cullen_dehnen_gradient_is_the_derivative_of_the_run():
     """Sod (25 particles, every particle started at ``alpha_min``, to t = 0.03) with the
     Cullen & Dehnen switch: jax.grad of the density
