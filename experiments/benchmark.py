@@ -355,7 +355,7 @@ def three_d(steps):
     return rows
 
 
-def _three_d_panel(ax, rows):
+def _three_d_panel(ax, rows, machine=""):
     rows = [r for r in rows if r["cost_ratio_3d_over_2d"] is not None]
     res = [r["resolution"] for r in rows]
     for key, label, style in (
@@ -367,7 +367,7 @@ def _three_d_panel(ax, rows):
     ax.set(
         xlabel="dam-break resolution (particles across the column)",
         ylabel="µs per particle-step",
-        title="dam break: 3D against 2D",
+        title=f"dam break: 3D against 2D ({machine})" if machine else "dam break: 3D against 2D",
         ylim=(0, None),
     )
 
@@ -436,7 +436,8 @@ def plot(data, path):
     else:
         axes[4].set_visible(False)
     if "three_d" in data:
-        _three_d_panel(axes[5], data["three_d"]["rows"])
+        dev3 = data["three_d"].get("device", {})
+        _three_d_panel(axes[5], data["three_d"]["rows"], dev3.get("cpu_model", "")[:40])
     else:
         axes[5].set_visible(False)
     for ax in axes:
