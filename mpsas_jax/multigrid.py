@@ -323,13 +323,16 @@ class Automatic:
     The 3D threshold is higher: a 3D hierarchy's first level holds a ``(2 s + 1)^3``-point
     stencil per cell, so building it costs more per row, while Jacobi's iterations grow with
     the particles across the domain, ``N^(1/3)`` rather than ``N^(1/2)``. On the 3D dam break
-    Jacobi is the faster up to about 46,000 particles (the two within 4% there) and multigrid
-    23% faster at 95,570 (``experiments/benchmark.json``, ``three_d``).
+    (``experiments/benchmark.json``, ``three_d``; microseconds per particle-step, multigrid
+    against Jacobi) Jacobi is the faster at 20,720 particles on both CPUs measured (12.8
+    against 10.0 on the AMD EPYC, 13.1 against 9.3 on the Xeon); at 46,480 multigrid is the
+    faster on the AMD EPYC (11.9 against 14.4) and within 4% on the Xeon (11.3 against 10.9),
+    and at 95,570 the faster on both (10.8 against 11.7, 10.9 against 13.4).
     """
 
     threshold: int = 8000
     multigrid: Multigrid = Multigrid()
-    threshold_3d: int = 64000
+    threshold_3d: int = 40000
 
     def chooses_multigrid(self, rows: int, dim: int) -> bool:
         """Whether a system of ``rows`` rows in ``dim`` dimensions gets the multigrid."""
