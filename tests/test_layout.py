@@ -1,6 +1,7 @@
-"""The package's layout holds: imports point one way (no cycle between its modules), and no
+"""The package's layout holds: imports point one way (no cycle between its modules), no
 function or module grows past the size a reader can take in (the aim is 60 and 400 lines; the
-limits here are 100 and 500)."""
+limits here are 100 and 500), and importing the package loads only the part of jax-md it
+uses."""
 
 import ast
 import subprocess
