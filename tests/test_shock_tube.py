@@ -68,6 +68,8 @@ def test_sod_l1_density_converges_up_to_the_default_resolution(sod):
     assert order >= 0.6, order  # measured 0.68
 
 
+# about 25 s: with ``pytest -m long`` (the opt-in weight; its study is experiments/gas_kernels.py)
+@pytest.mark.long
 def test_sod_with_the_wendland_weight_and_a_smoothed_start():
     """``shock_tube(kernel="wendland")``, i.e. ``IdealGas(kernel=WendlandWeight(), radius=3.0)``,
     on Sod at 50 particles along the tube, from the sharp jump and from one blended over a

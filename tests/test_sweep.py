@@ -29,6 +29,9 @@ def test_sweep_equals_one_by_one_runs():
             )
 
 
+# about 30 s: with ``pytest -m long``; the host driver's reallocation of a single run is checked in
+# the default run (tests/test_neighbors.py, tests/test_checkpoint.py)
+@pytest.mark.long
 def test_sweep_reallocates_for_the_whole_batch():
     """Colliding flows compress the gas; with a tight list the batch overflows, every member is
     reallocated at one capacity, and the results equal ample-capacity single runs."""
