@@ -33,13 +33,11 @@ def _lazy_package() -> types.ModuleType:
         if name.startswith("__"):
             raise AttributeError(name)
         try:
-            module = importlib.import_module(f"jax_md.{name}")
+            return importlib.import_module(f"jax_md.{name}")  # also binds it on the package
         except ModuleNotFoundError as exc:
             if exc.name != f"jax_md.{name}":
                 raise
             raise AttributeError(f"module 'jax_md' has no attribute {name!r}") from None
-        setattr(package, name, module)
-        return module
 
     package.__getattr__ = __getattr__
     return package
