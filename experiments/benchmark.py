@@ -322,12 +322,17 @@ def _levels(name, levels, steps):
 def three_d(steps):
     """The dam break in 3D (periodic span) and 2D at each resolution of :data:`THREE_D`; in 3D
     with either preconditioner (``3d_jacobi``, ``3d_multigrid``), and as ``3d`` the one
-    ``multigrid.Automatic`` picks for that size."""
+    ``multigrid.Automatic`` picks for that size; in 2D the median of three runs."""
     from mpsas_jax.multigrid import Automatic
 
     rows = []
     for res in THREE_D:
-        pair = {"2d": _levels("dam_break", [dict(resolution=res)], steps)[0]}
+        # thirty 2D steps take 0.1-0.5 s, so one timing moves by up to 1.6x between sizes: the
+        # 2D figure is the median of three runs (each in its own process)
+        runs = [_levels("dam_break", [dict(resolution=res)], steps)[0] for _ in range(3)]
+        timed = sorted((r for r in runs if "error" not in r), key=lambda r: r["wall_s"])
+        pair = {"2d": timed[len(timed) // 2] if timed else runs[0]}
+        pair["2d"]["wall_s_runs"] = [r.get("wall_s") for r in runs]
         for name in PRECONDITIONERS:
             kw = dict(resolution=res, dim=3, periodic_span=True, preconditioner=name)
             pair[f"3d_{name}"] = _levels("dam_break", [kw], steps)[0]
