@@ -33,10 +33,12 @@ def _parse_sets(items, scene):
         except json.JSONDecodeError:
             # Python spellings of the booleans too (JSON has only true/false)
             val = {"true": True, "false": False}.get(value.strip().lower(), value)
-        if name in scene.params:
-            params[name] = val
-        elif name in opts:
+        # a scene option first: the builder may do more with it than set the parameter (a
+        # blast's exact solution depends on gamma, a preloaded tank on the sound speed)
+        if name in opts:
             builder[name] = val
+        elif name in scene.params:
+            params[name] = val
         else:
             raise UsageError(
                 f"unknown parameter {name!r} for scene {scene.name!r}; valid names are "
@@ -63,7 +65,8 @@ def _summary(scene, result, out: Path) -> dict:
     ref = scene.reference
     from .blast import NohProblem, SedovProblem
     from .riemann import RiemannProblem
-    from .scenes.liquid import DamBreakReference, HydrostaticReference
+    from .scenes.liquid import DamBreakReference
+    from .scenes.tank import HydrostaticReference
 
     if isinstance(ref, RiemannProblem):
         summary["errors"] = val.shock_tube_errors(st, scene)

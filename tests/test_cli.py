@@ -254,3 +254,17 @@ def test_blast_scenes_run_from_the_command_line(tmp_path):
     assert err["min_density"] > 0 and err["min_pressure"] > 0
     for name in ("profiles.png", "snapshots.png"):
         assert (out / name).stat().st_size > 1000
+
+
+def test_scene_option_that_is_also_a_parameter_goes_to_the_builder():
+    """``--set sound_speed=30`` on the tank reaches the builder (which preloads the tank at that
+    speed and sets the parameter), not the parameter alone; a name only the params know still
+    goes to the params."""
+    from mpsas_jax import cli
+
+    scene = m.scenes.hydrostatic(resolution=6)
+    builder, params = cli._parse_sets(["sound_speed=30", "relaxation=0.02"], scene)
+    assert builder == {"sound_speed": 30} and params == {"relaxation": 0.02}
+    built = m.scenes.hydrostatic(resolution=6, preloaded=True, **builder)
+    assert float(built.params.sound_speed) == 30.0
+    assert float(np.asarray(built.state.pressure).max()) > 0.0
