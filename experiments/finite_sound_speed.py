@@ -9,6 +9,11 @@
   ``atan(θ)/θ``).
 * ``tank``: the resting tank at ``c = 30`` m/s for 2 s (largest speed after the first second,
   bottom pressure against ``rho g (H - y_b)``).
+* ``quiet_tank``: the quiet tank (extrapolated surface, corrected projection) at ``c = 30``
+  m/s for 5 s, started unloaded (``p = 0``, gravity on at ``t = 0``) or preloaded (in its
+  hydrostatic equilibrium at ``c``, ``hydrostatic(preloaded=True)``), with the surface value
+  from the last step's pressure gradient or from gravity
+  (``ExtrapolatedSurface.body_force_head``); largest speed and bottom pressure to 2 s.
 * ``dam_break``: the default dam break (resolution 20, to ``T = 2.8``) at ``c = 20, 30, 50`` and
   1500 m/s: the front's deviation from Martin & Moyce and its largest relative difference from
   the run at 1500 m/s.
@@ -90,18 +95,28 @@ def column(surface, c, form, resolution=40):
     return out
 
 
-def tank(surface, c, form, t_end=2.0):
+def tank(surface, c, form, t_end=2.0, preloaded=False, body_force_head=False):
     """The resting tank at sound speed ``c``; with the extrapolated surface also the corrected
-    projection (the quiet tank of ``still_water.py``)."""
+    projection (the quiet tank of ``still_water.py``), optionally preloaded (started in its
+    hydrostatic equilibrium at ``c``) and with the surface value from gravity."""
     extrapolated = surface == "extrapolated"
-    scene = m.scenes.hydrostatic(surface=surface, corrected_projection=extrapolated)
+    scene = m.scenes.hydrostatic(
+        surface=surface, corrected_projection=extrapolated, sound_speed=c, preloaded=preloaded
+    )
     scene = with_form(scene, FORMS[form])
+    if body_force_head:
+        effects = tuple(
+            dataclasses.replace(e, body_force_head=True)
+            if isinstance(e, fx.ExtrapolatedSurface)
+            else e
+            for e in scene.config.effects
+        )
+        scene = scene.replace(config=scene.config.replace(effects=effects))
     ref = scene.reference
     t0 = time.perf_counter()
     r = m.simulate(
         scene,
         t_end,
-        params=scene.params.replace(sound_speed=c),
         save_every=1e-9,
         chunk_steps=1,
         progress=False,
@@ -116,16 +131,25 @@ def tank(surface, c, form, t_end=2.0):
         [bottom_pressure(f, scene) / hydrostatic_bottom_pressure(f, scene) for f in r.frames]
     )
     late = t >= 1.0
+    first = t <= 2.0
     out = dict(
         surface=surface,
         form=form,
         sound_speed=c,
+        preloaded=preloaded,
+        body_force_head=body_force_head,
         t_end=t_end,
         steps=int(r.stats["steps"]),
         wall_s=wall,
         max_speed_after_1s=float(speed[late].max()),
         bottom_p_over_hydrostatic_range_after_1s=[float(pb[late].min()), float(pb[late].max())],
         bottom_p_over_hydrostatic_mean_after_1s=float(pb[late].mean()),
+        max_speed_to_2s=float(speed[first].max()),
+        bottom_p_over_hydrostatic_range_to_2s=[float(pb[first].min()), float(pb[first].max())],
+        max_speed_by_second={
+            f"({k - 1},{k}]": float(speed[(t > k - 1) & (t <= k)].max())
+            for k in range(1, int(round(t_end)) + 1)
+        },
         series=dict(t=t[::5].tolist(), max_speed=speed[::5].tolist(), bottom_p=pb[::5].tolist()),
     )
     print({k: v for k, v in out.items() if k != "series"}, flush=True)
@@ -169,7 +193,7 @@ def _compare_fronts(runs):
 
 
 def _plot(out, path):
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    fig, axes = plt.subplots(1, 4, figsize=(19, 4.2))
     for col in out["column"]:
         if col["sound_speed"] == 30.0:
             y = np.array(col["heights_over_depth"])
@@ -195,6 +219,15 @@ def _plot(out, path):
         axes[2].plot(Te, Ze, "k.", ms=4)
     axes[2].set(xlabel="T", ylabel="Z / a", title="dam break front")
     axes[2].legend(fontsize=7)
+    for tk in out["quiet_tank"]:
+        s = tk["series"]
+        label = ("preloaded" if tk["preloaded"] else "unloaded") + (
+            ", gravity head" if tk["body_force_head"] else ""
+        )
+        axes[3].semilogy(s["t"], np.maximum(s["max_speed"], 1e-6), lw=0.8, label=label)
+    axes[3].axhline(0.05, color="k", ls=":", lw=0.8)
+    axes[3].set(xlabel="t (s)", ylabel="max |u| / sqrt(gH)", title="quiet tank, c = 30 m/s")
+    axes[3].legend(fontsize=7)
     fig.suptitle(f"{out['arguments']['surface']} free surface; {out['machine']['cpu']}, float64")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -208,6 +241,11 @@ def main():
     out = dict(machine=dict(cpu=cpu_name(), cores=os.cpu_count()), arguments=vars(args))
     out["column"] = [column(s, c, f) for f in FORMS for c in (20.0, 30.0, 50.0)]
     out["tank"] = [tank(s, 30.0, f) for f in FORMS]
+    out["quiet_tank"] = [
+        tank("extrapolated", 30.0, "state", 5.0, preloaded, head)
+        for preloaded in (False, True)
+        for head in (False, True)
+    ]
     out["dam_break"] = [dam_break(s, c, f) for f in FORMS for c in (20.0, 30.0, 50.0, 1500.0)]
     _compare_fronts(out["dam_break"])
     stem = f"finite_sound_speed_{s}" if s != "flagged" else "finite_sound_speed"

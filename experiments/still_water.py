@@ -20,7 +20,11 @@ tanks with the extrapolated surface and the corrected projection, the dam break 
 extrapolated surface alone (with the corrected projection it throws splash over the back
 wall)::
 
-    python experiments/still_water.py [--surface extrapolated] [--t-end 20] [--t-fine 10]
+    python experiments/still_water.py [--surface extrapolated] [--damping 0.025] [--t-end 20]
+        [--t-fine 10]
+
+``--damping`` adds the pair damping to every scene (``damping=``, ``effects.PairDamping``) and
+appends ``_damped`` to the file names.
 
 ``--t-end`` is the default and shallow tanks' duration, ``--t-fine`` the 40-row tank's.
 """
@@ -199,9 +203,12 @@ def main():
     ap.add_argument("--t-fine", type=float, default=10.0)
     ap.add_argument("--t-jitter", type=float, default=2.0)
     ap.add_argument("--surface", choices=m.scenes.liquid.SURFACES, default="flagged")
+    ap.add_argument(
+        "--damping", type=float, default=0.0, help="the pair damping's number (scenes' damping=)"
+    )
     args = ap.parse_args()
     extrapolated = args.surface == "extrapolated"
-    opts = dict(surface=args.surface, corrected_projection=extrapolated)
+    opts = dict(surface=args.surface, corrected_projection=extrapolated, damping=args.damping)
     base = m.scenes.hydrostatic(**opts)
     tanks = [
         tank("default (20 rows)", base, args.t_end),
@@ -218,9 +225,10 @@ def main():
         machine=dict(cpu=cpu_name(), cores=os.cpu_count()),
         arguments=vars(args),
         tanks=tanks,
-        dam_break=dam_break(surface=args.surface),
+        dam_break=dam_break(surface=args.surface, damping=args.damping),
     )
     stem = "still_water_extrapolated" if extrapolated else "still_water"
+    stem += "_damped" if args.damping > 0 else ""
     (HERE / f"{stem}.json").write_text(json.dumps(out, indent=1))
     _plot(out, HERE / f"{stem}.png")
     print("wrote", HERE / f"{stem}.json", HERE / f"{stem}.png")

@@ -62,6 +62,8 @@ _FILE_SECONDS = {
     "test_operators.py": 70,
     "test_checkpoint.py": 70,
     "test_extrapolated_surface.py": 65,
+    "test_damping.py": 55,
+    "test_finite_sound_speed.py": 45,
     "test_neighbors.py": 60,
     "test_properties.py": 50,
     "test_sweep.py": 45,

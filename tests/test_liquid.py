@@ -188,7 +188,7 @@ def test_dam_break_front_follows_martin_moyce():
     # the scene's 1e-6), the front ahead of the experiment; 10% above.
     # The farthest particle sets the front, so the figure carries single-particle noise: the
     # same run with the density error added on top of the carried pressure (a change of
-    # 1/(c dt)^2 weight) gives 0.0988 to T = 2.8, against 0.112 to T = 2.8 for this one
+    # 1/(c dt)^2 weight) gives 0.0988 to T = 2.8, against 0.111 to T = 2.8 for this one
     # (experiments/finite_sound_speed.json)
     assert fe["front_deviation"] <= 0.111
     assert r.stats["cg_residual_max"] <= scene.config.cg_check * scene.config.tolerance(np.float64)

@@ -15,7 +15,8 @@ Hooks (``ctx`` is the per-step :class:`mpsas_jax.step.Context`):
 * ``diagonal(ctx)``: an extra diagonal of the pressure operator (a Robin term), ``(N,)``.
 * ``number_density_reference(ctx)``: the rest number density the liquid's density-error
   source measures against, ``(N,)``.
-* ``after_correction(ctx, u)``: velocity fix after the projection (collisions), ``(N, d)``.
+* ``after_correction(ctx, u)``: velocity fix after the projection (collisions, pair
+  damping), ``(N, d)``.
 * ``update_state(ctx, new)``: advance fields the effect owns (the switch's ``alpha``).
 * ``max_dt(config, state, params)``: a step bound the effect needs (explicit diffusion).
 
@@ -29,6 +30,7 @@ from .base import Material as Material
 from .boundaries import Collisions as Collisions
 from .boundaries import FreeSurface as FreeSurface
 from .boundaries import Walls as Walls
+from .damping import PairDamping as PairDamping
 from .forces import ArtificialViscosity as ArtificialViscosity
 from .forces import Gravity as Gravity
 from .forces import Viscosity as Viscosity
@@ -54,6 +56,7 @@ __all__ = [
     "ExtrapolatedSurface",
     "Walls",
     "Collisions",
+    "PairDamping",
     "MorrisMonaghan",
     "CullenDehnen",
     "available_effects",
@@ -76,5 +79,6 @@ def available_effects() -> dict:
             ExtrapolatedSurface,
             Walls,
             Collisions,
+            PairDamping,
         )
     }

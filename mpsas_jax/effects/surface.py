@@ -40,7 +40,16 @@ class ExtrapolatedSurface(Effect):
       compressed because it misses neighbours above).
 
     On the resting lattice the hydrostatic pressure then solves every row exactly.
+
+    Attributes:
+      body_force_head: take the surface value from the body force instead of the last step's
+        pressure gradient, ``p_s = delta_0 max(0, -a . M_i/|M_i|)`` with ``a`` the uniform
+        acceleration (gravity: ``rho g delta_0``). Exact at rest and free of the pressure's
+        step-to-step noise, but blind to the liquid's own acceleration: for still water, not
+        for a surge.
     """
+
+    body_force_head: bool = False
 
     def _table(self, config):
         rows = surface_rows(config.dim, config.re_laplacian, config.re_density, config.hexagonal)
@@ -61,13 +70,22 @@ class ExtrapolatedSurface(Effect):
         depth = jnp.interp(phi, phi_t, depth_t) * c.l0
         n_ref = jnp.interp(phi, phi_t, n_t) * c.n0
         surface = ctx.moving & (phi >= phi_mid)
-        grad_p = ops.corrected_gradient(ctx.pairs, ctx.w_g, ctx.p, c.n0)
-        normal_gradient = jnp.sum(grad_p * ops.unit(moment), -1)
+        normal_gradient = jnp.sum(self._gradient(ctx) * ops.unit(moment), -1)
         p_s = jnp.where(surface, depth_0 * c.l0 * jnp.maximum(0.0, -normal_gradient), 0.0)
         inner = ctx.moving & ~surface
         robin = jnp.where(inner, ops.safe_norm(moment) / jnp.where(inner, depth, 1.0), 0.0)
         carried = jnp.where(ctx.moving, jnp.sum(coef * ctx.pairs.gather(p_s), axis=1), 0.0)
         return robin, surface, p_s, n_ref, carried
+
+    def _gradient(self, ctx):
+        """The pressure gradient that sets the surface value: the body force's
+        (``body_force_head``, the sum of the effects' uniform accelerations ``a``: ``grad p = a``
+        at rest) or the corrected gradient of the last step's pressure."""
+        if not self.body_force_head:
+            return ops.corrected_gradient(ctx.pairs, ctx.w_g, ctx.p, ctx.config.n0)
+        forces = [e.uniform_acceleration(ctx) for e in ctx.config.effects]
+        a = sum(f for f in forces if f is not None)
+        return jnp.broadcast_to(jnp.asarray(a, ctx.p.dtype), ctx.state.position.shape)
 
     def dirichlet(self, ctx):
         return ctx.prepared[self][1]

@@ -10,9 +10,10 @@ from .blast import sedov as sedov
 from .gas import shock_tube as shock_tube
 from .gas import shock_tube_for as shock_tube_for
 from .liquid import DamBreakReference as DamBreakReference
-from .liquid import HydrostaticReference as HydrostaticReference
 from .liquid import dam_break as dam_break
-from .liquid import hydrostatic as hydrostatic
+from .tank import HydrostaticReference as HydrostaticReference
+from .tank import hydrostatic as hydrostatic
+from .tank import preload as preload
 
 _BUILDERS = {
     "shock_tube": shock_tube,

@@ -1,4 +1,4 @@
-"""Incompressible free-surface scenes: the liquid limit of MPS-AS (dam break, hydrostatic tank)."""
+"""Free-surface liquid scenes: the dam break and the helpers the liquid scenes share."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from ..resources import check_memory
 from ..state import Params, params_for
 from .base import Scene, check_flag, lattice_rows, make_state, tank_lattice, tank_lattice_3d
 
-__all__ = ["dam_break", "hydrostatic", "DamBreakReference", "HydrostaticReference"]
+__all__ = ["dam_break", "DamBreakReference"]
 
 WALL_LAYERS = 3
 DUMMY_LAYERS = 2
@@ -52,16 +52,6 @@ class DamBreakReference:
     front_offset: float
 
 
-@dataclasses.dataclass(frozen=True)
-class HydrostaticReference:
-    """Water of depth ``depth`` at rest in a tank of width ``width``."""
-
-    width: float
-    depth: float
-    g: float
-    rho: float
-
-
 @functools.cache
 def surface_beta(dim: int) -> float:
     """The flagged surface's number-density threshold ``beta`` (:class:`FreeSurface`), so that
@@ -83,6 +73,10 @@ def surface_beta(dim: int) -> float:
     return float(1.0 - 1.5 * (1.0 - n_1))
 
 
+#: the pair damping's number ``alpha`` (``damping=``, ``nu_d = alpha l0^2/dt_max``) at which every
+#: mode of the step linearised about the 20-row quiet tank decays, the slowest at 0.46/s
+#: (``docs/method.md``, ``experiments/pair_damping.json``)
+DAMPING = 0.05
 #: the free-surface models a liquid scene may use (``surface=``)
 SURFACES = ("flagged", "extrapolated")
 #: the density-error relaxation of the extrapolated surface: measured at ``x^n`` the error
@@ -99,11 +93,16 @@ def _check_surface(surface, corrected_projection):
     return surface, check_flag("corrected_projection", corrected_projection)
 
 
-def _liquid_params(config, g, viscosity):
+def _liquid_params(config, g, viscosity, sound_speed=None, damping=0.0):
     """The liquid scenes' params: gravity ``(0, -g)`` (``(0, -g, 0)`` in 3D, ``y`` up), and ``viscosity`` where the scene has
-    the term (``viscosity > 0``); the rest are the effects' defaults (the relaxation of the
-    extrapolated surface: ``EXTRAPOLATED_RELAXATION``)."""
+    the term (``viscosity > 0``), ``sound_speed`` if given, the pair damping's viscosity
+    ``damping l0^2/dt_max`` where the scene has the term; the rest are the effects' defaults
+    (the relaxation of the extrapolated surface: ``EXTRAPOLATED_RELAXATION``)."""
     given = dict(gravity=(0.0, -g) if config.dim == 2 else (0.0, -g, 0.0))
+    if sound_speed is not None:
+        given["sound_speed"] = sound_speed
+    if config.has(fx.PairDamping):
+        given["damping_viscosity"] = damping * config.l0**2 / config.dt_max
     if config.has(fx.Viscosity):
         given["viscosity"] = viscosity
     if config.has(fx.ExtrapolatedSurface):
@@ -119,13 +118,15 @@ def _liquid_config(
     surface="flagged",
     corrected_projection=False,
     dim=2,
+    damping=0.0,
 ):
     """The liquid scenes' configuration. ``surface="flagged"``: :class:`FreeSurface` (``p = 0``
     on the particles the number-density test flags); ``"extrapolated"``:
     :class:`ExtrapolatedSurface` (``p = 0`` half a row above the top particles, exact for a
     linear pressure) with the density error measured at ``x^n`` (``Liquid.current_density``),
     relaxed on the scene's largest step (``Liquid.steady_relaxation``), and a relaxation of
-    ``EXTRAPOLATED_RELAXATION``."""
+    ``EXTRAPOLATED_RELAXATION``. ``damping > 0`` (checked): :class:`PairDamping` after the
+    collisions."""
     if surface == "extrapolated":
         liquid = fx.Liquid(
             current_density=True,
@@ -145,6 +146,8 @@ def _liquid_config(
     ]
     if viscosity_on:
         effects.insert(2, fx.Viscosity())
+    if _check_damping(damping) > 0:
+        effects.append(fx.PairDamping())
     return Config(
         dim=dim,
         l0=l0,
@@ -237,6 +240,16 @@ def _check_positive(name, v):
         raise ValueError(f"{name} must be > 0 and finite, got {v}")
 
 
+def _check_damping(damping):
+    """The pair damping's number ``alpha >= 0`` (``nu_d = alpha l0^2/dt_max``)."""
+    if not (isinstance(damping, (int, float)) and np.isfinite(damping) and damping >= 0):
+        raise ValueError(
+            f"damping must be a number >= 0 (0: no pair damping; {DAMPING} is the measured "
+            f"choice), got {damping!r}"
+        )
+    return float(damping)
+
+
 def _check_resolution(resolution):
     if not (isinstance(resolution, (int, np.integer)) and not isinstance(resolution, bool)):
         raise ValueError(f"resolution must be an integer > 0, got {resolution!r}")
@@ -321,6 +334,7 @@ def dam_break(
     dim: int = 2,
     span: float | None = None,
     periodic_span: bool = False,
+    damping: float = 0.0,
 ) -> Scene:
     """Collapse of a water column (Martin & Moyce 1952; Koshizuka & Oka 1996).
 
@@ -351,9 +365,9 @@ def dam_break(
         whole planes.
       periodic_span: 3D only: the span is periodic instead of walled (a slice of an infinitely
         wide tank; the span is rounded to an even number of planes).
+      damping: the pair damping's number ``alpha`` (see :func:`~mpsas_jax.scenes.hydrostatic`).
 
-    The kernel unit is ``l0 = sqrt(dx dy)`` (the square lattice of the same particle area) in
-    2D and the cube root of the particle volume in 3D.
+    The kernel unit is ``l0 = sqrt(dx dy)`` in 2D and the cube root of the particle volume in 3D.
     """
     a, h = (float(v) for v in column)
     width, height = (float(v) for v in tank)
@@ -375,8 +389,9 @@ def dam_break(
     _, h_tank = lattice_rows(height, row)
     u_ref = np.sqrt(2 * g * h_fluid)
     config = _liquid_config(
-        l0, 0.2 * l0 / u_ref, viscosity > 0, hexagonal, surface, corrected_projection, dim
-    ).replace(cg_tol=DAM_BREAK_CG_TOL)
+        l0, 0.2 * l0 / u_ref, viscosity > 0, hexagonal, surface, corrected_projection, dim,
+        damping,
+    ).replace(cg_tol=DAM_BREAK_CG_TOL)  # fmt: skip
     z = _span_planes(span, a, dx, config, periodic_span)
     check_memory(
         _tank_count(width, height, l0, z, periodic_span)
@@ -384,7 +399,7 @@ def dam_break(
         config,
         what=f"dam_break(resolution={resolution}, dim={dim})",
     )
-    params = _liquid_params(config, g, viscosity)
+    params = _liquid_params(config, g, viscosity, damping=damping)
     t_end = 6.0 / np.sqrt(2 * g / a) if t_end is None else float(t_end)
     _check_positive("t_end", t_end)
     ref = DamBreakReference(
@@ -396,7 +411,7 @@ def dam_break(
     )
     opts = dict(
         column=[a, h], tank=[width, height], resolution=int(resolution), viscosity=viscosity,
-        g=g, hexagonal=bool(hexagonal), surface=surface,
+        g=g, hexagonal=bool(hexagonal), surface=surface, damping=damping,
         corrected_projection=corrected_projection, dim=dim, span=z, periodic_span=periodic_span,
     )  # fmt: skip
     tank, fluid = (w_tank, h_tank), (a, h_fluid)
@@ -404,84 +419,5 @@ def dam_break(
         tank, fluid = tank + (z,), fluid + (z,)
     return _tank_scene(
         "dam_break", tank=tank, fluid=fluid, dx=dx, hexagonal=hexagonal, config=config,
-        params=params, t_end=t_end, reference=ref, options=opts, periodic_span=periodic_span,
-    )  # fmt: skip
-
-
-def hydrostatic(
-    width: float = 0.2,
-    depth: float = 0.2,
-    resolution: int = 20,
-    viscosity: float = 1e-6,
-    g: float = 9.81,
-    t_end: float = 1.0,
-    hexagonal: bool = True,
-    surface: str = "flagged",
-    corrected_projection: bool = False,
-    dim: int = 2,
-    span: float | None = None,
-    periodic_span: bool = False,
-) -> Scene:
-    """Water at rest in a tank: the bottom pressure must settle at ``rho g H``.
-
-    Args:
-      width, depth: tank width and water depth ``H`` (m); the tank is ``1.5 H`` high.
-      resolution: particle rows over the depth (``dy = depth/resolution``; the width is rounded
-        to whole columns of ``dx``).
-      hexagonal: hexagonal lattice (default) or square (see :func:`dam_break`).
-      surface, corrected_projection: the free-surface model and the projection's gradient
-        (see :func:`dam_break`). ``surface="extrapolated", corrected_projection=True`` is the
-        quiet tank: over (1, 2] s its largest speed is 0.020 ``sqrt(g H)`` against 0.16
-        flagged, and over 20 s its bottom pressure scatters 24x less (``docs/validation.md``).
-      dim, span, periodic_span: a 3D tank (``dim=3``) on the face-centred cubic lattice, with
-        ``resolution`` planes over the depth, ``span`` across (default ``width``) and walls on
-        every side unless ``periodic_span`` (see :func:`dam_break`).
-    """
-    for nm, v in (("width", width), ("depth", depth), ("g", g), ("t_end", t_end)):
-        _check_positive(nm, v)
-    _check_resolution(resolution)
-    hexagonal = check_flag("hexagonal", hexagonal)
-    surface, corrected_projection = _check_surface(surface, corrected_projection)
-    dim, periodic_span = _check_dim(dim, hexagonal, periodic_span)
-    dy = depth / resolution
-    if dim == 3:
-        dx, l0 = dy, dy * FCC_L0_PER_PLANE
-    else:
-        ratio, l0_dx = _spacing(hexagonal)
-        dx = dy / ratio
-        l0 = dx * l0_dx
-    _, w_tank = lattice_rows(width, dx)
-    _, h_tank = lattice_rows(1.5 * depth, dy)
-    u_ref = np.sqrt(g * depth)
-    config = _liquid_config(
-        l0, 0.2 * l0 / u_ref, viscosity > 0, hexagonal, surface, corrected_projection, dim
-    )
-    z = _span_planes(span, width, dx, config, periodic_span)
-    check_memory(
-        _tank_count(width, 1.5 * depth, l0, z, periodic_span)
-        + int(np.ceil(width * depth * (1.0 if z is None else z) / l0**dim)),
-        config,
-        what=f"hydrostatic(resolution={resolution}, dim={dim})",
-    )
-    params = _liquid_params(config, g, viscosity)
-    ref = HydrostaticReference(width=w_tank, depth=depth, g=g, rho=float(params.rest_density))
-    opts = dict(
-        width=width,
-        depth=depth,
-        resolution=int(resolution),
-        viscosity=viscosity,
-        g=g,
-        hexagonal=bool(hexagonal),
-        surface=surface,
-        corrected_projection=corrected_projection,
-        dim=dim,
-        span=z,
-        periodic_span=periodic_span,
-    )
-    tank, fluid = (w_tank, h_tank), (w_tank, depth)
-    if dim == 3:
-        tank, fluid = tank + (z,), fluid + (z,)
-    return _tank_scene(
-        "hydrostatic", tank=tank, fluid=fluid, dx=dx, hexagonal=hexagonal, config=config,
         params=params, t_end=t_end, reference=ref, options=opts, periodic_span=periodic_span,
     )  # fmt: skip
