@@ -13,13 +13,17 @@ Variants: the pair damping (``effects.PairDamping``) at per-step shares ``beta =
 (d + 2)/l0^2`` of 0 to 0.2 (``damping = beta/4`` in the scenes' units), the MPS Laplacian
 viscosity at the value of ``beta = 0.2`` (3.8e-3 m^2/s), and a pure bulk damping
 ``zeta sum_j (D_i + D_j) g_ij`` (dissipative, the adjoint of the divergence) at ``zeta dt/l0^2
-= 0.1`` and 0.3. Writes ``experiments/pair_damping.json`` and ``.png``::
+= 0.1`` and 0.3. The conservative projection (``conservative_projection=True``: the
+projection's gradient the negative adjoint of the divergence) at ``beta`` 0, 0.05, 0.1 and
+0.2. Writes ``experiments/pair_damping.json`` and ``.png``; ``--conservative-only`` reruns the
+conservative variants and merges them into the JSON::
 
-    python experiments/pair_damping.py
+    python experiments/pair_damping.py [--conservative-only]
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import json
 import os
@@ -46,6 +50,7 @@ from mpsas_jax.step import make_step  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 BETAS = (0.0, 0.003, 0.01, 0.03, 0.1, 0.2)
+CONSERVATIVE_BETAS = (0.0, 0.05, 0.1, 0.2)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,6 +71,14 @@ class BulkDamping(Effect):
 def damped(beta):
     """The quiet tank with the pair damping at the per-step share ``beta``."""
     return qs.quiet_tank(damping=beta / 4.0)
+
+
+def conservative(beta):
+    """The tank with the extrapolated surface, the conservative projection and the pair
+    damping at the per-step share ``beta``."""
+    return m.scenes.hydrostatic(
+        surface="extrapolated", conservative_projection=True, damping=beta / 4.0
+    )
 
 
 def with_bulk(share):
@@ -112,10 +125,13 @@ def variant(label, scene, **extra):
 
 def _plot(out, path):
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
-    rows = [r for r in out["variants"] if "beta" in r]
-    b = [max(r["beta"], 1e-3) for r in rows]
-    ax.semilogx(b, [r["velocity_rates"][0] for r in rows], "o-", label="velocity map alone")
-    ax.semilogx(b, [r["rates"][0] for r in rows], "s-", label="whole step")
+    for projection, style in (("corrected", "-"), ("conservative", "--")):
+        rows = [r for r in out["variants"] if "beta" in r and r.get("projection") == projection]
+        b = [max(r["beta"], 1e-3) for r in rows]
+        ax.semilogx(b, [r["velocity_rates"][0] for r in rows], "o" + style,
+                    label=f"{projection}: velocity map alone")  # fmt: skip
+        ax.semilogx(b, [r["rates"][0] for r in rows], "s" + style,
+                    label=f"{projection}: whole step")  # fmt: skip
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set(
         xlabel="pair damping's share per step beta (0 drawn at 1e-3)",
@@ -128,11 +144,33 @@ def _plot(out, path):
 
 
 def main():
-    runs = [variant(f"pair damping, beta {b:g}", damped(b), beta=b) for b in BETAS]
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--conservative-only", action="store_true")
+    args = ap.parse_args()
+    cons = [
+        variant(
+            f"conservative projection, beta {b:g}",
+            conservative(b),
+            beta=b,
+            projection="conservative",
+        )  # fmt: skip
+        for b in CONSERVATIVE_BETAS
+    ]
+    if args.conservative_only:
+        out = json.loads((HERE / "pair_damping.json").read_text())
+        out["variants"] = [r for r in out["variants"] if r.get("projection") != "conservative"]
+        out["variants"] += cons
+        (HERE / "pair_damping.json").write_text(json.dumps(out, indent=1))
+        _plot(out, HERE / "pair_damping.png")
+        return
+    runs = [
+        variant(f"pair damping, beta {b:g}", damped(b), beta=b, projection="corrected")
+        for b in BETAS
+    ]
     nu = 0.2 / 4.0 * qs.quiet_tank().config.l0 ** 2 / qs.quiet_tank().config.dt_max
     runs.append(variant(f"Laplacian viscosity {nu:.2g} m^2/s", qs.quiet_tank(viscosity=nu)))
     runs += [variant(f"bulk damping, share {z:g}", with_bulk(z), bulk=z) for z in (0.1, 0.3)]
-    out = dict(machine=dict(cpu=cpu_name(), cores=os.cpu_count()), variants=runs)
+    out = dict(machine=dict(cpu=cpu_name(), cores=os.cpu_count()), variants=runs + cons)
     (HERE / "pair_damping.json").write_text(json.dumps(out, indent=1))
     _plot(out, HERE / "pair_damping.png")
     print("wrote", HERE / "pair_damping.json")

@@ -20,11 +20,13 @@ tanks with the extrapolated surface and the corrected projection, the dam break 
 extrapolated surface alone (with the corrected projection it throws splash over the back
 wall)::
 
-    python experiments/still_water.py [--surface extrapolated] [--damping 0.025] [--t-end 20]
-        [--t-fine 10]
+    python experiments/still_water.py [--surface extrapolated] [--damping 0.025] [--conservative]
+        [--t-end 20] [--t-fine 10]
 
 ``--damping`` adds the pair damping to every scene (``damping=``, ``effects.PairDamping``) and
-appends ``_damped`` to the file names.
+appends ``_damped`` to the file names. ``--conservative`` takes the conservative projection
+(``conservative_projection=True``, the gradient the negative adjoint of the divergence) in
+every scene instead of the corrected one and appends ``_conservative``.
 
 ``--t-end`` is the default and shallow tanks' duration, ``--t-fine`` the 40-row tank's.
 """
@@ -179,8 +181,8 @@ def _plot(out, path):
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     for t in out["tanks"]:
         s = t["series"]
-        axes[0].semilogy(s["t"], np.maximum(s["max_speed"], 1e-6), lw=0.8, label=t["label"])
-        axes[1].semilogy(s["t"], np.maximum(s["kinetic_energy_over_MgH"], 1e-14), lw=0.8)
+        axes[0].semilogy(s["t"], np.maximum(s["max_speed"], 1e-10), lw=0.8, label=t["label"])
+        axes[1].semilogy(s["t"], np.maximum(s["kinetic_energy_over_MgH"], 1e-20), lw=0.8)
     axes[0].axhline(0.01, color="k", ls=":", lw=0.8)
     axes[0].set(xlabel="t (s)", ylabel="max |u| / sqrt(gH)", title="resting tanks: largest speed")
     axes[0].legend(fontsize=7)
@@ -192,7 +194,16 @@ def _plot(out, path):
         ylabel="P / (rho g a)",
         title=f"dam break: far-wall pressure at {out['dam_break']['wall_probe_height_over_a']:.2f} a",
     )
-    fig.suptitle(f"{out['arguments']['surface']} free surface; {out['machine']['cpu']}, float64")
+    a = out["arguments"]
+    projection = "MPS projection"
+    if a.get("conservative"):
+        projection = "conservative projection"
+    elif a["surface"] == "extrapolated":
+        projection = "corrected projection in the tanks"
+    fig.suptitle(
+        f"{a['surface']} free surface, {projection}, damping {a.get('damping', 0):g}; "
+        f"{out['machine']['cpu']}, float64"
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
@@ -206,9 +217,15 @@ def main():
     ap.add_argument(
         "--damping", type=float, default=0.0, help="the pair damping's number (scenes' damping=)"
     )
+    ap.add_argument("--conservative", action="store_true", help="conservative_projection=True")
     args = ap.parse_args()
     extrapolated = args.surface == "extrapolated"
-    opts = dict(surface=args.surface, corrected_projection=extrapolated, damping=args.damping)
+    opts = dict(
+        surface=args.surface,
+        corrected_projection=extrapolated and not args.conservative,
+        conservative_projection=args.conservative,
+        damping=args.damping,
+    )
     base = m.scenes.hydrostatic(**opts)
     tanks = [
         tank("default (20 rows)", base, args.t_end),
@@ -225,10 +242,13 @@ def main():
         machine=dict(cpu=cpu_name(), cores=os.cpu_count()),
         arguments=vars(args),
         tanks=tanks,
-        dam_break=dam_break(surface=args.surface, damping=args.damping),
+        dam_break=dam_break(
+            surface=args.surface, damping=args.damping, conservative_projection=args.conservative
+        ),
     )
     stem = "still_water_extrapolated" if extrapolated else "still_water"
     stem += "_damped" if args.damping > 0 else ""
+    stem += "_conservative" if args.conservative else ""
     (HERE / f"{stem}.json").write_text(json.dumps(out, indent=1))
     _plot(out, HERE / f"{stem}.png")
     print("wrote", HERE / f"{stem}.json", HERE / f"{stem}.png")

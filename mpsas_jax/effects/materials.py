@@ -218,6 +218,16 @@ class Liquid(Material):
         liquid in balance: the stabiliser's minimum is taken over moving neighbours only
         (a wall above the water, clipped to ``p = 0``, would set it), and walls at ``p <= 0``
         (above the water) are left out of the gradient.
+      conservative_projection: the projection's gradient is the negative adjoint of the
+        source's divergence, ``(d/n0) sum_j (p_i + p_j) r_ij w_ij/r_ij^2`` over every
+        neighbour (walls with their pressure), so that the map ``u* -> u^{n+1}`` is close to
+        self-adjoint: ``sum_i p_i (D u)_i = -sum_i u_i . (G p)_i`` for the liquid's own pairs.
+        With the MPS gradient the map has modes that grow on their own at fixed positions
+        (the Laplacian ``L`` is not ``D G``, ``docs/method.md``); with this one a quarter of
+        the pair damping makes every mode of the resting tank's step decay and the tank stays
+        still (``experiments/pair_damping.py``). It
+        conserves momentum pair by pair; it has no stabiliser (a positive pressure repels
+        on its own). Not with ``corrected_projection``.
       state_relaxation: the density error relaxes the carried pressure ``p*`` toward the
         equation of state ``p = c^2 (n - n_ref)/(chi n0)`` (``chi``:
         :func:`~mpsas_jax.kernel.compression_response`, the number density's answer to a
@@ -244,9 +254,17 @@ class Liquid(Material):
     clip_negative: bool = True
     current_density: bool = False
     corrected_projection: bool = False
+    conservative_projection: bool = False
     state_relaxation: bool = True
     steady_relaxation: bool = False
     stabilised_gradient = True
+
+    def __post_init__(self):
+        if self.corrected_projection and self.conservative_projection:
+            raise ValueError(
+                "Liquid takes one projection gradient: corrected_projection or "
+                "conservative_projection, not both"
+            )
 
     def density(self, ctx):
         return jnp.full(ctx.n.shape, ctx.params.rest_density, ctx.n.dtype)
@@ -286,7 +304,10 @@ class Liquid(Material):
         """``u* - dt <grad p^{n+1}>``: the stabilised MPS gradient, or (``corrected_projection``)
         ``sum_j (p_j - p_hat_i) s_ij r_ij w_ij/r_ij^2`` with the central scales ``s_ij`` of
         the moment matrix, ``p_hat_i`` the least of ``p_i`` and its moving neighbours'
-        pressures, and walls at ``p <= 0`` left out."""
+        pressures, and walls at ``p <= 0`` left out; or (``conservative_projection``)
+        ``u* - dt (d/n0) sum_j (p_i + p_j) r_ij w_ij/r_ij^2``."""
+        if self.conservative_projection:
+            return u_star - ctx.dt * ctx.geometry.symmetric_gradient(p_new)
         if not self.corrected_projection:
             return super().correct(ctx, u_star, p_new)
         pairs = ctx.pairs

@@ -84,13 +84,21 @@ SURFACES = ("flagged", "extrapolated")
 EXTRAPOLATED_RELAXATION = 0.01
 
 
-def _check_surface(surface, corrected_projection):
+def _check_surface(surface, corrected_projection, conservative_projection=False):
+    """``(surface, corrected_projection, conservative_projection)``, checked."""
     if surface not in SURFACES:
         raise ValueError(
             f"surface must be one of {SURFACES}, got {surface!r} (on the command line: "
             "--set surface=extrapolated)"
         )
-    return surface, check_flag("corrected_projection", corrected_projection)
+    corrected = check_flag("corrected_projection", corrected_projection)
+    conservative = check_flag("conservative_projection", conservative_projection)
+    if corrected and conservative:
+        raise ValueError(
+            "corrected_projection and conservative_projection are two gradients for the same "
+            "projection: set one of them"
+        )
+    return surface, corrected, conservative
 
 
 def _liquid_params(config, g, viscosity, sound_speed=None, damping=0.0):
@@ -119,6 +127,7 @@ def _liquid_config(
     corrected_projection=False,
     dim=2,
     damping=0.0,
+    conservative_projection=False,
 ):
     """The liquid scenes' configuration. ``surface="flagged"``: :class:`FreeSurface` (``p = 0``
     on the particles the number-density test flags); ``"extrapolated"``:
@@ -126,16 +135,15 @@ def _liquid_config(
     linear pressure) with the density error measured at ``x^n`` (``Liquid.current_density``),
     relaxed on the scene's largest step (``Liquid.steady_relaxation``), and a relaxation of
     ``EXTRAPOLATED_RELAXATION``. ``damping > 0`` (checked): :class:`PairDamping` after the
-    collisions."""
+    collisions. ``corrected_projection``, ``conservative_projection``: :class:`Liquid`'s."""
+    projection = dict(
+        corrected_projection=corrected_projection, conservative_projection=conservative_projection
+    )
     if surface == "extrapolated":
-        liquid = fx.Liquid(
-            current_density=True,
-            corrected_projection=corrected_projection,
-            steady_relaxation=True,
-        )
+        liquid = fx.Liquid(current_density=True, steady_relaxation=True, **projection)
         surface_term = fx.ExtrapolatedSurface()
     else:
-        liquid = fx.Liquid(corrected_projection=corrected_projection)
+        liquid = fx.Liquid(**projection)
         surface_term = fx.FreeSurface(beta=surface_beta(dim))
     effects = [
         liquid,
@@ -321,6 +329,21 @@ def _tank_scene(
 DAM_BREAK_CG_TOL = (1e-6, 1e-5)
 
 
+def _check_column(column, tank, g):
+    """``(a, h, width, height)`` as floats, each positive, the column inside the tank."""
+    a, h = (float(v) for v in column)
+    width, height = (float(v) for v in tank)
+    for nm, v in (("column width", a), ("column height", h), ("tank width", width),
+                  ("tank height", height), ("g", g)):  # fmt: skip
+        _check_positive(nm, v)
+    if a > width or h > height:
+        raise ValueError(
+            f"the column {a} x {h} m does not fit in the tank {width} x {height} m; "
+            "make the tank larger or the column smaller"
+        )
+    return a, h, width, height
+
+
 def dam_break(
     column=(0.146, 0.292),
     tank=(0.584, 0.438),
@@ -335,6 +358,7 @@ def dam_break(
     span: float | None = None,
     periodic_span: bool = False,
     damping: float = 0.0,
+    conservative_projection: bool = False,
 ) -> Scene:
     """Collapse of a water column (Martin & Moyce 1952; Koshizuka & Oka 1996).
 
@@ -347,16 +371,14 @@ def dam_break(
       g: gravity (m/s^2).
       t_end: default end time: ``T = t sqrt(2g/a) = 6`` (through the impact on the far wall).
       hexagonal: start on a hexagonal lattice (default; rows ``dx sqrt(3)/2`` apart, the column
-        height and the tank rounded to whole rows) or a square one. The MPS pressure force
-        with the stabilised gradient is a pairwise repulsion, under which a resting square
-        lattice of liquid is not in a stable equilibrium: the periodic resting layer (no side
-        walls) on the square lattice goes unstable by 0.6 s and the square tank by 0.3 s, the
-        hexagonal ones hold (``experiments/hydrostatic_diagnosis.py``).
+        height and the tank rounded to whole rows) or a square one, on which a resting liquid
+        is not in a stable equilibrium (``experiments/hydrostatic_diagnosis.py``).
       surface: ``"flagged"`` (default, :class:`~mpsas_jax.effects.FreeSurface`) or
         ``"extrapolated"`` (:class:`~mpsas_jax.effects.ExtrapolatedSurface`, see
         :func:`_liquid_config`): the pressure noise at ``T = 1`` falls from 0.11 to 0.03 ρga.
-      corrected_projection: :class:`~mpsas_jax.effects.Liquid`'s; in the dam break it throws
-        splash over the back wall (``docs/limitations.md``).
+      corrected_projection, conservative_projection: :class:`~mpsas_jax.effects.Liquid`'s
+        projection gradients (one at most); the corrected one throws splash over the back wall
+        (``docs/limitations.md``).
       dim: 2 (default) or 3. In 3D the column is ``a x h x span`` and spans the tank (walls on
         every side, ``z`` across), on the face-centred cubic lattice with nearest neighbours
         about ``a/resolution`` apart: ``round(sqrt(2) resolution)`` planes across ``a``,
@@ -369,20 +391,13 @@ def dam_break(
 
     The kernel unit is ``l0 = sqrt(dx dy)`` in 2D and the cube root of the particle volume in 3D.
     """
-    a, h = (float(v) for v in column)
-    width, height = (float(v) for v in tank)
-    for nm, v in (("column width", a), ("column height", h), ("tank width", width),
-                  ("tank height", height), ("g", g)):  # fmt: skip
-        _check_positive(nm, v)
+    a, h, width, height = _check_column(column, tank, g)
     _check_resolution(resolution)
     hexagonal = check_flag("hexagonal", hexagonal)
-    surface, corrected_projection = _check_surface(surface, corrected_projection)
+    surface, corrected_projection, conservative_projection = _check_surface(
+        surface, corrected_projection, conservative_projection
+    )
     dim, periodic_span = _check_dim(dim, hexagonal, periodic_span)
-    if a > width or h > height:
-        raise ValueError(
-            f"the column {a} x {h} m does not fit in the tank {width} x {height} m; "
-            "make the tank larger or the column smaller"
-        )
     dx, l0, row = _column_lattice(a, resolution, hexagonal, dim)
     _, h_fluid = lattice_rows(h, row)
     _, w_tank = lattice_rows(width, dx)
@@ -390,7 +405,7 @@ def dam_break(
     u_ref = np.sqrt(2 * g * h_fluid)
     config = _liquid_config(
         l0, 0.2 * l0 / u_ref, viscosity > 0, hexagonal, surface, corrected_projection, dim,
-        damping,
+        damping, conservative_projection,
     ).replace(cg_tol=DAM_BREAK_CG_TOL)  # fmt: skip
     z = _span_planes(span, a, dx, config, periodic_span)
     check_memory(
@@ -413,6 +428,7 @@ def dam_break(
         column=[a, h], tank=[width, height], resolution=int(resolution), viscosity=viscosity,
         g=g, hexagonal=bool(hexagonal), surface=surface, damping=damping,
         corrected_projection=corrected_projection, dim=dim, span=z, periodic_span=periodic_span,
+        conservative_projection=conservative_projection,
     )  # fmt: skip
     tank, fluid = (w_tank, h_tank), (a, h_fluid)
     if dim == 3:

@@ -83,6 +83,7 @@ def hydrostatic(
     sound_speed: float = 1500.0,
     preloaded: bool = False,
     damping: float = 0.0,
+    conservative_projection: bool = False,
 ) -> Scene:
     """Water at rest in a tank: the bottom pressure must settle at ``rho g H``.
 
@@ -91,8 +92,8 @@ def hydrostatic(
       resolution: particle rows over the depth (``dy = depth/resolution``; the width is rounded
         to whole columns of ``dx``).
       hexagonal: hexagonal lattice (default) or square (see :func:`dam_break`).
-      surface, corrected_projection: the free-surface model and the projection's gradient
-        (see :func:`dam_break`). ``surface="extrapolated", corrected_projection=True`` is the
+      surface, corrected_projection, conservative_projection: the free-surface model and the
+        projection's gradient (see :func:`dam_break`). ``surface="extrapolated", corrected_projection=True`` is the
         quiet tank: over (1, 2] s its largest speed is 0.020 ``sqrt(g H)`` against 0.16
         flagged, and over 20 s its bottom pressure scatters 24x less (``docs/validation.md``).
       dim, span, periodic_span: a 3D tank (``dim=3``) on the face-centred cubic lattice, with
@@ -117,7 +118,9 @@ def hydrostatic(
     _check_resolution(resolution)
     hexagonal = check_flag("hexagonal", hexagonal)
     preloaded = check_flag("preloaded", preloaded)
-    surface, corrected_projection = _check_surface(surface, corrected_projection)
+    surface, corrected_projection, conservative_projection = _check_surface(
+        surface, corrected_projection, conservative_projection
+    )
     dim, periodic_span = _check_dim(dim, hexagonal, periodic_span)
     dy = depth / resolution
     if dim == 3:
@@ -131,7 +134,7 @@ def hydrostatic(
     u_ref = np.sqrt(g * depth)
     config = _liquid_config(
         l0, 0.2 * l0 / u_ref, viscosity > 0, hexagonal, surface, corrected_projection, dim,
-        damping,
+        damping, conservative_projection,
     )  # fmt: skip
     z = _span_planes(span, width, dx, config, periodic_span)
     check_memory(
@@ -146,7 +149,7 @@ def hydrostatic(
         width=width, depth=depth, resolution=int(resolution), viscosity=viscosity, g=g,
         hexagonal=bool(hexagonal), surface=surface, corrected_projection=corrected_projection,
         dim=dim, span=z, periodic_span=periodic_span, sound_speed=float(sound_speed),
-        preloaded=preloaded, damping=damping,
+        preloaded=preloaded, damping=damping, conservative_projection=conservative_projection,
     )  # fmt: skip
     tank, fluid = (w_tank, h_tank), (w_tank, depth)
     if dim == 3:
