@@ -193,8 +193,9 @@ class PairGeometry:
         return jnp.sum(phi[:, None, None] * self.g_i + phi_j[..., None] * self.g_j, axis=1)
 
     def divergence(self, u):
-        """MPS divergence ``(N,)`` of the vector field ``u`` ``(N, d)`` (with central scales the
-        adjoint of :meth:`symmetric_gradient`)."""
+        """MPS divergence ``(N,)`` of the vector field ``u`` ``(N, d)``: the negative adjoint of
+        :meth:`symmetric_gradient`, ``sum_i p_i (D u)_i = -sum_i u_i . (G p)_i``, with or without
+        central scales."""
         du = self.pairs.gather(u) - u[:, None, :]
         return jnp.sum(du * self.g_i, axis=(1, 2))
 

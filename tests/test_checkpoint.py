@@ -236,8 +236,13 @@ def test_resume_after_a_neighbour_reallocation_is_bit_identical(tmp_path):
     assert resumed.stats["neighbor_capacity"] == full.stats["neighbor_capacity"]
 
 
-def test_resume_of_a_liquid_run_is_bit_identical(tmp_path):
-    sc = m.scenes.dam_break(resolution=6)
+@pytest.mark.parametrize(
+    "options",
+    [{}, dict(surface="extrapolated", conservative_projection=True, damping=0.05)],
+    ids=["flagged", "conservative_damped"],
+)
+def test_resume_of_a_liquid_run_is_bit_identical(tmp_path, options):
+    sc = m.scenes.dam_break(resolution=6, **options)
     sc = sc.replace(config=sc.config.replace(chunk_steps=5))
     _interrupt_and_resume(sc, 0.05, tmp_path, 0.01)
 

@@ -31,7 +31,8 @@ def _cloud_geometry(seed=0):
 
 def test_the_projection_gradient_is_minus_the_adjoint_of_the_divergence():
     """``sum_i p_i (D u)_i = -sum_i u_i . (G p)_i`` for any ``p``, ``u`` on a disordered cloud
-    (to round-off: measured 1e-16 relative), and the pair forces cancel: ``sum_i (G p)_i = 0``.
+    (measured: equal to the last bit), and the pair forces cancel: ``sum_i (G p)_i = 0``
+    (measured 1.1e-13 against entries up to 280, round-off; both bounds at round-off scale).
     The MPS gradient the other projections use is neither (checked, so the test can fail)."""
     geometry, n = _cloud_geometry()
     rng = np.random.default_rng(1)
@@ -48,6 +49,8 @@ def test_the_projection_gradient_is_minus_the_adjoint_of_the_divergence():
 def test_one_projection_gradient_at_a_time():
     with pytest.raises(ValueError, match="not both"):
         fx.Liquid(corrected_projection=True, conservative_projection=True)
+    with pytest.raises(ValueError, match="must be True or False"):
+        fx.Liquid(conservative_projection="no")
     for build in (m.scenes.hydrostatic, m.scenes.dam_break):
         with pytest.raises(ValueError, match="set one of them"):
             build(corrected_projection=True, conservative_projection=True)
@@ -78,3 +81,62 @@ def test_conservative_quiet_tank_stays_at_rest_under_a_quarter_of_the_damping():
     assert speed <= 4.2e-4
     assert abs(np.mean(pb) - 1.0) <= 6e-4
     assert jax.numpy.isfinite(r.state.pressure).all()
+
+
+def _far_wall_probe(scene):
+    """The far wall's particle nearest to ``0.2 a`` above the floor."""
+    ref, x0 = scene.reference, np.asarray(scene.state.position)
+    kind = np.asarray(scene.state.kind)
+    far = (
+        (kind == m.WALL)
+        & (x0[:, 0] > ref.tank_width)
+        & (x0[:, 0] < ref.tank_width + scene.config.l0)
+    )
+    return int(np.flatnonzero(far)[np.argmin(np.abs(x0[far, 1] - 0.2 * ref.a))])
+
+
+def test_at_a_finite_sound_speed_the_impact_spreads_over_steps():
+    """The dam break (resolution 20, extrapolated surface, conservative projection,
+    ``damping=DAMPING``) at c = 30 m/s to T = 4, every step: the far wall's pressure at 0.2 a
+    rises to its peak over several steps and falls smoothly. Measured: peak 17.0 rho g a at
+    T = 3.37, the largest step-to-step jump after it 0.074 of the peak and before it 0.101 (at
+    1500 m/s the impact is a one-step spike, 65 rho g a and a jump of 0.48 after it:
+    ``docs/limitations.md``); bounds 1.5x the measured jumps."""
+    scene = m.scenes.dam_break(
+        surface="extrapolated", conservative_projection=True, damping=m.scenes.liquid.DAMPING
+    )
+    scene = scene.replace(params=scene.params.replace(sound_speed=30.0))
+    ref = scene.reference
+    tau = 1.0 / np.sqrt(2 * ref.g / ref.a)
+    r = m.simulate(scene, 4.0 * tau, save_every=1e-9, chunk_steps=1, progress=False)
+    probe = _far_wall_probe(scene)
+    p = np.array([float(np.asarray(f.pressure)[probe]) for f in r.frames])
+    p /= scene.params.rest_density * ref.g * ref.a
+    peak = int(np.argmax(p))
+    jump = np.abs(np.diff(p[peak:])).max() / p[peak]
+    rise = np.abs(np.diff(p[: peak + 1])).max() / p[peak]
+    T = r.frames[peak].time / tau
+    print(f"peak {p[peak]:.2f} rho g a at T = {T:.2f}, jumps: after {jump:.3f}, before {rise:.3f}")
+    assert 3.0 < T < 3.8
+    assert jump <= 0.11
+    assert rise <= 0.15
+
+
+def test_conservative_quiet_tank_runs_in_float32():
+    """The damped conservative tank (``damping=DAMPING``) in float32 to t = 0.5 s stays float32
+    and at rest as in float64. Measured: largest speed 1.567e-4 sqrt(gH) (float64: 1.570e-4),
+    the bottom row 1.00037 of hydrostatic (1.00037); bounds 1.5x the speed and the pressure's
+    deviation."""
+    scene = m.scenes.hydrostatic(
+        surface="extrapolated", conservative_projection=True, damping=m.scenes.liquid.DAMPING
+    )
+    r = m.simulate(scene, 0.5, dtype="float32", progress=False)
+    assert r.state.position.dtype == np.float32 and r.state.pressure.dtype == np.float32
+    ref = scene.reference
+    fluid = np.asarray(r.state.kind) == m.FLUID
+    speed = np.linalg.norm(np.asarray(r.state.velocity, np.float64)[fluid], axis=-1).max()
+    speed /= np.sqrt(ref.g * ref.depth)
+    pb = bottom_pressure(r.state, scene) / hydrostatic_bottom_pressure(r.state, scene)
+    print(f"float32: largest speed {speed:.3e}, bottom {pb:.5f}")
+    assert speed <= 2.4e-4
+    assert abs(pb - 1.0) <= 5.6e-4

@@ -122,11 +122,15 @@ def _liquid_case(label):
     """A short dam break (resolution 10, t = 0.05 s, 44 steps: flagged free-surface rows,
     Neumann wall rows, collisions, the CG adjoint) or a small resting tank with the
     extrapolated surface and the corrected projection (t = 0.02 s: surface values from the
-    last step's gradient, the Robin diagonal, the corrected projection)."""
+    last step's gradient, the Robin diagonal, the corrected projection), or that tank with the
+    conservative projection and the pair damping."""
     if label == "dam break":
         return m.scenes.dam_break(resolution=10), 0.05
+    projection = dict(corrected_projection=True)
+    if label == "conservative tank":  # the conservative projection and the pair damping
+        projection = dict(conservative_projection=True, damping=0.05)
     tank = m.scenes.hydrostatic(
-        resolution=8, width=0.1, depth=0.1, surface="extrapolated", corrected_projection=True
+        resolution=8, width=0.1, depth=0.1, surface="extrapolated", **projection
     )
     return tank, 0.02
 
@@ -159,7 +163,9 @@ def liquid_gradients(label):
 
 # the dam break's case (about 80 s) runs with ``pytest -m long``, keeping the default run
 # under 12 minutes; the tank's exercises the same adjoint with the extrapolated surface
-@pytest.mark.parametrize("label", [pytest.param("dam break", marks=pytest.mark.long), "tank"])
+@pytest.mark.parametrize(
+    "label", [pytest.param("dam break", marks=pytest.mark.long), "tank", "conservative tank"]
+)
 def test_liquid_gradients_match_central_differences(label):
     """Gravity, viscosity and sound speed of the liquid, through positions and pressure: AD
     agrees with central differences at h and h/2, h = 5e-5 relative for gravity, 1e-4 for the
@@ -168,7 +174,9 @@ def test_liquid_gradients_match_central_differences(label):
     each other). Measured relative differences at h and h/2: dam break gravity 1.1e-5 and
     4.3e-9 (at h = 1e-4 it is 5.6e-5: that difference has not converged), viscosity 7.9e-8
     and 4.9e-7, sound speed 3.1e-8 and 3.9e-8; tank gravity 2e-11 and 4e-11, viscosity
-    1.7e-6 and 6.4e-6, sound speed 1.1e-6 and 7.8e-7; held to 1.7e-5 (1.5x the worst).
+    1.7e-6 and 6.4e-6, sound speed 1.1e-6 and 7.8e-7; the conservative tank gravity 8e-11 and 1e-10,
+    viscosity 1.0e-7 and 2.0e-6, sound speed 8.1e-7 and 6.0e-6; held to 1.7e-5 (1.5x the
+    worst).
     Larger steps straddle the discrete events of the liquid (a free-surface flag, a
     collision): at h = 1e-3 relative the dam break's gravity difference is 9% off. Every one
     of these gradients was NaN before (the wall normal's norm at zero had an infinite

@@ -8,6 +8,7 @@ from types import MappingProxyType
 from typing import Any, ClassVar
 
 import jax.numpy as jnp
+import numpy as np
 
 from .. import operators as ops
 from ..kernel import MPSWeight, compression_response, weight
@@ -260,6 +261,11 @@ class Liquid(Material):
     stabilised_gradient = True
 
     def __post_init__(self):
+        for name in ("corrected_projection", "conservative_projection"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(
+                    f"Liquid's {name} must be True or False, got {getattr(self, name)!r}"
+                )
         if self.corrected_projection and self.conservative_projection:
             raise ValueError(
                 "Liquid takes one projection gradient: corrected_projection or "

@@ -96,7 +96,7 @@ def _check_surface(surface, corrected_projection, conservative_projection=False)
     if corrected and conservative:
         raise ValueError(
             "corrected_projection and conservative_projection are two gradients for the same "
-            "projection: set one of them"
+            "projection: set one of them (on the command line: --set corrected_projection=false)"
         )
     return surface, corrected, conservative
 
