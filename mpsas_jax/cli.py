@@ -161,6 +161,7 @@ def _pictures(scene, result, out: Path) -> list[str]:
             times = [f.time for f in frames]
             fronts = [val.dam_break_front(f, scene) for f in frames]
             fig = plot.front_plot(times, fronts, ref)
+            fig.tight_layout()  # keeps the axis label inside the picture
             fig.savefig(out / "front.png", dpi=110)
             files.append("front.png")
     plt.close("all")
