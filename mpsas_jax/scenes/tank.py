@@ -93,9 +93,12 @@ def hydrostatic(
         to whole columns of ``dx``).
       hexagonal: hexagonal lattice (default) or square (see :func:`dam_break`).
       surface, corrected_projection, conservative_projection: the free-surface model and the
-        projection's gradient (see :func:`dam_break`). ``surface="extrapolated", corrected_projection=True`` is the
-        quiet tank: over (1, 2] s its largest speed is 0.020 ``sqrt(g H)`` against 0.16
-        flagged, and over 20 s its bottom pressure scatters 24x less (``docs/validation.md``).
+        projection's gradient (see :func:`dam_break`). ``surface="extrapolated",
+        corrected_projection=True`` is the quiet tank: over (1, 2] s its largest speed is 0.020
+        ``sqrt(g H)`` against 0.16 flagged. For still water take ``surface="extrapolated",
+        conservative_projection=True, damping=liquid.DAMPING``: below 2e-4 ``sqrt(g H)`` after
+        the first second, over 20 s at 20 rows and in a wide shallow tank and over 10 s at 40
+        rows (``docs/validation.md``).
       dim, span, periodic_span: a 3D tank (``dim=3``) on the face-centred cubic lattice, with
         ``resolution`` planes over the depth, ``span`` across (default ``width``) and walls on
         every side unless ``periodic_span`` (see :func:`dam_break`).
@@ -109,8 +112,9 @@ def hydrostatic(
         ``params.sound_speed`` starts out of balance.
       damping: the pair damping's number ``alpha``: :class:`~mpsas_jax.effects.PairDamping`,
         an artificial viscosity ``nu_d = alpha l0^2/dt_max`` that vanishes with ``l0``; 0
-        (default) leaves the term out. ``liquid.DAMPING`` (0.05) is the measured choice: the
-        quiet tank at 20 rows then stays still for 20 s (``docs/validation.md``).
+        (default) leaves the term out. ``liquid.DAMPING`` (0.05) is the measured choice: with
+        the corrected projection the quiet tank stays still for 20 s at 20 rows only, with the
+        conservative one at 40 rows and in the shallow tank too (``docs/validation.md``).
     """
     for nm, v in (("width", width), ("depth", depth), ("g", g), ("t_end", t_end)):
         _check_positive(nm, v)
