@@ -15,7 +15,8 @@ Each case runs in its own process, so that its peak resident memory can be set b
   damping=0.05``) at resolution 12 for 20 s, walled and with a periodic span, sampled at every
   step (``still_water.tank``: the largest speed after the first second, the bottom-row pressure's
   mean and standard deviation over [1, 20] s, the mean number density); drawn in
-  ``three_d_tank_long.png``;
+  ``three_d_tank_long.png``; ``tank_long_conservative``: the same with the conservative
+  projection (``conservative_projection=True``);
 * ``sod``: Sod's problem in the 3D duct (``shock_tube(dim=3)``) and the 2D strip at 50 and 100
   particles along the tube: L1 errors and the largest transverse speed over ``u*``.
 
@@ -23,11 +24,11 @@ Every run is timed after a short run that compiles it; the cost per particle-ste
 particles, walls included) of the 3D runs is set beside the 2D one. Writes
 ``experiments/three_d.json``, ``three_d.png`` and ``three_d_dam_break.png`` (the 3D dam break:
 mid-span slices and the fluid in perspective). About 13 minutes on a 2-core CPU
-(float64) without ``tank_long``, which took 43 more while it shared the CPU with another run
-(30 walled, 12 with a periodic span)::
+(float64) without the two ``tank_long`` cases; ``tank_long`` took 43 more while it shared the CPU
+with another run (30 walled, 12 with a periodic span)::
 
     python experiments/three_d.py [--plot-only]
-        [--case tank|tank_long|dam_break|dam_break_fine|sod]
+        [--case tank|tank_long|tank_long_conservative|dam_break|dam_break_fine|sod]
 
 ``--case`` reruns one case and merges it into the JSON.
 """
@@ -67,7 +68,7 @@ sys.path.insert(0, str(HERE))
 from blasts import machine  # noqa: E402  (the same record of the machine)
 
 OUT = HERE / "three_d.json"
-CASES = ("tank", "tank_long", "dam_break", "dam_break_fine", "sod")
+CASES = ("tank", "tank_long", "tank_long_conservative", "dam_break", "dam_break_fine", "sod")
 U_STAR = 0.92745
 
 
@@ -125,27 +126,33 @@ def tank_run(scene) -> dict:
     )
 
 
-def tank_long(t_end=20.0) -> dict:
-    """The damped quiet 3D tank over ``t_end`` seconds, a frame after every step."""
+def tank_long(t_end=20.0, projection="corrected") -> dict:
+    """The damped quiet 3D tank over ``t_end`` seconds, a frame after every step, with the
+    ``projection`` (``"corrected"`` or ``"conservative"``) gradient."""
     from still_water import tank as sampled_tank  # experiments/ is on sys.path
 
-    quiet = dict(surface="extrapolated", corrected_projection=True, damping=0.05)
+    quiet = {"surface": "extrapolated", f"{projection}_projection": True, "damping": 0.05}
     out = {}
     for key, span in (("walls", False), ("periodic_span", True)):
         scene = m.scenes.hydrostatic(dim=3, resolution=12, periodic_span=span, **quiet)
         out[key] = sampled_tank(f"3D, {key.replace('_', ' ')}", scene, t_end)
         out[key]["options"] = scene.options
-    long_plot(out)
     return out
 
 
-def long_plot(out):
+def tank_long_conservative(t_end=20.0) -> dict:
+    """:func:`tank_long` with the conservative projection."""
+    return tank_long(t_end, "conservative")
+
+
+def long_plot(*records):
     """``three_d_tank_long.png``: the long 3D tanks' largest speed and bottom pressure."""
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for rec in out.values():
-        s = rec["series"]
-        axes[0].semilogy(s["t"], np.maximum(s["max_speed"], 1e-6), lw=0.8, label=rec["label"])
-        axes[1].plot(s["t"], s["bottom_p_over_rho_g_H"], lw=0.8, label=rec["label"])
+    for projection, out in zip(("corrected", "conservative"), records):
+        for rec in out.values():
+            s, label = rec["series"], f"{rec['label']}, {projection}"
+            axes[0].semilogy(s["t"], np.maximum(s["max_speed"], 1e-15), lw=0.8, label=label)
+            axes[1].plot(s["t"], s["bottom_p_over_rho_g_H"], lw=0.8, label=label)
     axes[0].axhline(0.01, color="k", ls=":", lw=0.8)
     axes[0].set(xlabel="t (s)", ylabel="max |u| / sqrt(gH)", title="largest speed")
     axes[1].set(xlabel="t (s)", ylabel="bottom-row P / (rho g H)", title="bottom pressure",
@@ -260,7 +267,7 @@ def run_case(name: str) -> dict:
 def plot(data):
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     if "tank_long" in data:
-        long_plot(data["tank_long"])
+        long_plot(data["tank_long"], *[data[k] for k in ("tank_long_conservative",) if k in data])
     if "tank" in data:
         d = data["tank"]
         ax = axes[0]
