@@ -81,7 +81,7 @@ def run_one(scene_name, spec):
         )
         t_end = 0.2
     else:
-        scene = m.scenes.dam_break(resolution=spec["resolution"])
+        scene = m.scenes.dam_break(resolution=spec["resolution"], **m.scenes.PLAIN_LIQUID)
         a = scene.reference.a
         t_end = T_FRONT / math.sqrt(2 * scene.reference.g / a)
     changes = {k: spec[k] for k in ("cfl", "cg_tol") if k in spec}

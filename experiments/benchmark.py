@@ -159,7 +159,9 @@ def one(scene_name, kwargs, steps):
 
     kwargs = dict(kwargs)
     precond_name = kwargs.pop("preconditioner", None)
-    scene = getattr(m.scenes, scene_name)(**kwargs)
+    # the liquid scenes as measured: plain MPS (``options`` records the sizes only)
+    plain = m.scenes.PLAIN_LIQUID if scene_name in ("dam_break", "hydrostatic") else {}
+    scene = getattr(m.scenes, scene_name)(**{**plain, **kwargs})
     if precond_name is not None:
         scene = with_preconditioner(scene, precond_name)
     n = int(scene.state.position.shape[0])

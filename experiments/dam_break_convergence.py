@@ -1,6 +1,7 @@
 """Does the dam-break front converge as the particles get finer?
 
-The default dam break (flagged surface, 2D) at 20, 40, 60 and 80 particles across the column,
+The default dam break (2D; ``--plain``: plain MPS, ``scenes.PLAIN_LIQUID``) at 20, 40, 60 and
+80 particles across the column,
 to ``T = t sqrt(2g/a) = 2.8`` (before the far wall), a frame every 0.05 ``T``. For each
 resolution: the front's mean relative deviation from Martin & Moyce (1952) over their points
 with ``T <= 2.8`` (``validation.front_deviation``; largest-x front and connected front), the
@@ -12,9 +13,10 @@ successive resolutions: the largest relative difference of the two fronts,
 A front that stops moving as the resolution grows has converged to the model's own answer;
 its distance from the experiment is then the model's error, not the discretisation's.
 
-Writes ``experiments/dam_break_convergence.json`` and ``dam_break_convergence.png``::
+Writes ``experiments/dam_break_convergence.json`` and ``dam_break_convergence.png``
+(``dam_break_convergence_plain.*`` with ``--plain``)::
 
-    python experiments/dam_break_convergence.py [resolution ...]
+    python experiments/dam_break_convergence.py [--plain] [resolution ...]
 """
 
 from __future__ import annotations
@@ -45,8 +47,8 @@ T_END = 2.8
 FRAMES = 56  # 0.05 T apart
 
 
-def run(resolution: int) -> dict:
-    scene = m.scenes.dam_break(resolution=resolution)
+def run(resolution: int, options=None) -> dict:
+    scene = m.scenes.dam_break(resolution=resolution, **(options or {}))
     a, g = scene.reference.a, scene.reference.g
     t_end = T_END / np.sqrt(2 * g / a)
     t0 = time.perf_counter()
@@ -57,6 +59,7 @@ def run(resolution: int) -> dict:
     z = np.asarray(fe["fronts"]) / a
     out = dict(
         resolution=resolution,
+        options={k: scene.options[k] for k in ("surface", "conservative_projection", "damping")},
         particles=scene.num_particles,
         fluid=scene.num_fluid,
         steps=int(r.stats["steps"]),
@@ -127,24 +130,29 @@ def plot(data: dict, path: Path) -> None:
     )
     ax[1].set(xlabel="particles across the column", ylabel="%", title="convergence", ylim=(0, None))
     ax[1].legend(fontsize=8)
-    fig.suptitle(f"default dam break to T = {T_END}; {data['machine']['cpu']}", fontsize=9)
+    setup = "plain MPS" if data.get("plain") else "default"
+    fig.suptitle(f"{setup} dam break to T = {T_END}; {data['machine']['cpu']}", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
 def main() -> None:
-    resolutions = [int(a) for a in sys.argv[1:]] or list(RESOLUTIONS)
-    runs = [run(k) for k in resolutions]
+    plain = "--plain" in sys.argv[1:]
+    resolutions = [int(a) for a in sys.argv[1:] if a != "--plain"] or list(RESOLUTIONS)
+    runs = [run(k, m.scenes.PLAIN_LIQUID if plain else None) for k in resolutions]
     data = dict(
         machine=dict(cpu=cpu_name(), cores=os.cpu_count(), jax=jax.__version__),
+        plain=plain,
+        options=runs[0]["options"] if runs and "options" in runs[0] else None,
         T_end=T_END,
         runs=runs,
         successive=successive(runs),
     )
-    (HERE / "dam_break_convergence.json").write_text(json.dumps(data, indent=1))
-    plot(data, HERE / "dam_break_convergence.png")
-    print("wrote", HERE / "dam_break_convergence.json", HERE / "dam_break_convergence.png")
+    name = "dam_break_convergence" + ("_plain" if plain else "")
+    (HERE / f"{name}.json").write_text(json.dumps(data, indent=1))
+    plot(data, HERE / f"{name}.png")
+    print("wrote", HERE / f"{name}.json", HERE / f"{name}.png")
 
 
 if __name__ == "__main__":

@@ -14,7 +14,7 @@
   hydrostatic equilibrium at ``c``, ``hydrostatic(preloaded=True)``), with the surface value
   from the last step's pressure gradient or from gravity
   (``ExtrapolatedSurface.body_force_head``); largest speed and bottom pressure to 2 s.
-* ``dam_break``: the default dam break (resolution 20, to ``T = 2.8``) at ``c = 20, 30, 50`` and
+* ``dam_break``: the dam break (resolution 20, to ``T = 2.8``; MPS's gradient, undamped) at ``c = 20, 30, 50`` and
   1500 m/s: the front's deviation from Martin & Moyce and its largest relative difference from
   the run at 1500 m/s.
 
@@ -70,7 +70,12 @@ def with_form(scene, state_relaxation):
 
 def column(surface, c, form, resolution=40):
     """Speed of the compression front in a column of water at sound speed ``c``."""
-    scene = with_form(m.scenes.hydrostatic(resolution=resolution, surface=surface), FORMS[form])
+    scene = with_form(
+        m.scenes.hydrostatic(
+            resolution=resolution, surface=surface, conservative_projection=False, damping=0.0
+        ),
+        FORMS[form],
+    )
     dt = 0.25 * scene.config.l0 / c
     scene = scene.replace(config=scene.config.replace(dt_max=dt))
     params = scene.params.replace(sound_speed=c)
@@ -101,7 +106,12 @@ def tank(surface, c, form, t_end=2.0, preloaded=False, body_force_head=False):
     hydrostatic equilibrium at ``c``) and with the surface value from gravity."""
     extrapolated = surface == "extrapolated"
     scene = m.scenes.hydrostatic(
-        surface=surface, corrected_projection=extrapolated, sound_speed=c, preloaded=preloaded
+        surface=surface,
+        corrected_projection=extrapolated,
+        sound_speed=c,
+        preloaded=preloaded,
+        conservative_projection=False,
+        damping=0.0,
     )
     scene = with_form(scene, FORMS[form])
     if body_force_head:
@@ -157,7 +167,9 @@ def tank(surface, c, form, t_end=2.0, preloaded=False, body_force_head=False):
 
 
 def dam_break(surface, c, form, T_end=2.8):
-    scene = with_form(m.scenes.dam_break(surface=surface), FORMS[form])
+    scene = with_form(
+        m.scenes.dam_break(surface=surface, conservative_projection=False, damping=0.0), FORMS[form]
+    )
     tau = 1.0 / np.sqrt(2 * scene.reference.g / scene.reference.a)
     t0 = time.perf_counter()
     r = m.simulate(

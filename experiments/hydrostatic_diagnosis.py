@@ -1,7 +1,7 @@
 """Why the resting tank went unstable, and what is left: lattices, side walls and noise.
 
-The default ``hydrostatic()`` water (0.2 m deep, 20 rows) with the default liquid model
-(``Walls(neumann=True)``), in these set-ups, each run in segments of 0.1 s to 1 s (or until it
+The default-size ``hydrostatic()`` water (0.2 m deep, 20 rows) in plain MPS
+(``scenes.PLAIN_LIQUID``, ``Walls(neumann=True)``), in these set-ups, each run in segments of 0.1 s to 1 s (or until it
 fails), recording the largest fluid speed over ``sqrt(g H)`` and the bottom pressure over
 ``rho g H``:
 
@@ -141,8 +141,8 @@ def damped_relaxation(scene, rounds=3, steps=1500, damping=0.9):
 
 
 def main():
-    hexa = m.scenes.hydrostatic()
-    square = m.scenes.hydrostatic(hexagonal=False)
+    hexa = m.scenes.hydrostatic(**m.scenes.PLAIN_LIQUID)
+    square = m.scenes.hydrostatic(hexagonal=False, **m.scenes.PLAIN_LIQUID)
     setups = {
         "tank": hexa,
         "tank_square": square,

@@ -1,9 +1,10 @@
 """What the liquid's quiet options cost per particle-step, side by side in one process.
 
 The dam break to ``T = t sqrt(2g/a) = 2.8`` at resolution 20 and the resting tank for 0.5 s
-at 20 and 40 rows, for four liquid set-ups: the default (flagged surface), the extrapolated surface,
-the extrapolated surface with the pair damping (``damping=0.05``), and that with the
-conservative projection (``conservative_projection=True``). Each set-up is timed after a run
+at 20 and 40 rows, for four liquid set-ups: plain MPS (``scenes.PLAIN_LIQUID``, the flagged surface; labelled
+"default (flagged surface)" and "the default" in the JSON and the plot), the extrapolated
+surface, the extrapolated surface with the pair damping (``damping=0.05``), and that with the
+conservative projection (``conservative_projection=True``), the scenes' default set-up. Each set-up is timed after a run
 that compiles it, and the set-ups take turns ``REPEATS`` times so that the machine's drift falls on
 all of them alike; the figure is the median. For each: microseconds per particle-step (walls
 included), the ratio to the default, the repeats' wall times, and the first repeat's steps
@@ -36,9 +37,13 @@ import mpsas_jax as m  # noqa: E402
 HERE = Path(__file__).resolve().parent
 REPEATS = 3
 SETUPS = {
-    "default (flagged surface)": {},
-    "extrapolated surface": dict(surface="extrapolated"),
-    "extrapolated, damping 0.05": dict(surface="extrapolated", damping=0.05),
+    "default (flagged surface)": dict(**m.scenes.PLAIN_LIQUID),
+    "extrapolated surface": dict(
+        surface="extrapolated", conservative_projection=False, damping=0.0
+    ),
+    "extrapolated, damping 0.05": dict(
+        surface="extrapolated", damping=0.05, conservative_projection=False
+    ),
     "extrapolated, damping 0.05, conservative": dict(
         surface="extrapolated", damping=0.05, conservative_projection=True
     ),

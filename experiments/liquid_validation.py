@@ -10,16 +10,19 @@
   difference of the two fronts ``max |Z_40 - Z_20| / Z_20`` at ``T <= 2.8``;
 * hydrostatic tank at 10, 20 (default) and 30 rows over the depth, run to 2 s: bottom pressure
   over ``rho g H`` and the largest fluid speed over ``sqrt(g H)`` every 0.05 s, and the first
-  time that speed passes 0.05 (the issue's bound; the acceptance test runs to 1 s).
+  time that speed passes 0.05 (``tests/test_liquid.py`` holds the 1 s and 10 s runs).
 
-Writes ``experiments/liquid_validation.json`` and ``liquid_validation.png``::
+The default scenes; ``--plain`` runs plain MPS (``scenes.PLAIN_LIQUID``: the flagged surface,
+MPS's gradient, no damping). Writes ``experiments/liquid_validation.json`` and
+``liquid_validation.png`` (``liquid_validation_plain.*`` with ``--plain``)::
 
-    python experiments/liquid_validation.py
+    python experiments/liquid_validation.py [--plain]
 """
 
 from __future__ import annotations
 
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -39,8 +42,8 @@ from mpsas_jax.validation import bottom_pressure, dam_break_front_errors, martin
 HERE = Path(__file__).resolve().parent
 
 
-def dam_break(resolution):
-    scene = m.scenes.dam_break(resolution=resolution)
+def dam_break(resolution, options):
+    scene = m.scenes.dam_break(resolution=resolution, **options)
     a, g, width = scene.reference.a, scene.reference.g, scene.reference.tank_width
     height = float(scene.options["tank"][1])  # the walls' top
     dx = a / resolution
@@ -90,8 +93,8 @@ def dam_break(resolution):
     }
 
 
-def hydrostatic(resolution, t_end=2.0):
-    scene = m.scenes.hydrostatic(resolution=resolution)
+def hydrostatic(resolution, options, t_end=2.0):
+    scene = m.scenes.hydrostatic(resolution=resolution, **options)
     ref = scene.reference
     rgh, u_ref = ref.rho * ref.g * ref.depth, np.sqrt(ref.g * ref.depth)
     t0 = time.perf_counter()
@@ -144,17 +147,23 @@ def convergence(coarse, fine, t_max=2.8):
 
 
 def main():
-    out = {"dam_break": [dam_break(r) for r in (15, 20, 30, 40)]}
+    plain = "--plain" in sys.argv[1:]
+    options = dict(m.scenes.PLAIN_LIQUID) if plain else {}
+    name = "liquid_validation" + ("_plain" if plain else "")
+    out = {
+        "options": options or "default",
+        "dam_break": [dam_break(r, options) for r in (15, 20, 30, 40)],
+    }
     for d in out["dam_break"]:
         print({k: v for k, v in d.items() if not isinstance(v, list)})
     runs = {d["resolution"]: d for d in out["dam_break"] if "T" in d}
     if 20 in runs and 40 in runs:
         out["convergence_20_40"] = convergence(runs[20], runs[40])
         print(out["convergence_20_40"])
-    out["hydrostatic"] = [hydrostatic(r) for r in (10, 20, 30)]
+    out["hydrostatic"] = [hydrostatic(r, options) for r in (10, 20, 30)]
     for h in out["hydrostatic"]:
         print({k: v for k, v in h.items() if not isinstance(v, list)})
-    (HERE / "liquid_validation.json").write_text(json.dumps(out, indent=1))
+    (HERE / f"{name}.json").write_text(json.dumps(out, indent=1))
 
     fig, ax = plt.subplots(1, 3, figsize=(15, 4))
     for series, (Te, Ze) in martin_moyce().items():
@@ -187,8 +196,10 @@ def main():
     ax[2].set_ylim(0.8, 1.2)
     ax[2].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(HERE / "liquid_validation.png", dpi=110)
-    print("wrote", HERE / "liquid_validation.json")
+    fig.suptitle("plain MPS" if plain else "default set-up", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(HERE / f"{name}.png", dpi=110)
+    print("wrote", HERE / f"{name}.json")
 
 
 if __name__ == "__main__":

@@ -8,15 +8,18 @@
   3 a walls are overtopped: a particle goes over the back wall at T = 7.8) to T = 10: the
   front, the highest water near each wall, and the deepest excursion past a wall line.
 
-Writes ``experiments/long_runs.json`` and ``long_runs.png``::
+The default scenes; ``--plain`` runs plain MPS (``scenes.PLAIN_LIQUID``: the flagged surface,
+MPS's gradient, no damping). Writes ``experiments/long_runs.json`` and ``long_runs.png``
+(``long_runs_plain.*`` with ``--plain``)::
 
-    python experiments/long_runs.py
+    python experiments/long_runs.py [--plain]
 """
 
 from __future__ import annotations
 
 import json
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -43,8 +46,8 @@ def _past_walls(scene, frame, width, dx):
     return float(max(-x[:, 0].min(), x[:, 0].max() - width, -x[:, 1].min()) / dx)
 
 
-def hydrostatic(t_end=10.0):
-    scene = m.scenes.hydrostatic()
+def hydrostatic(options, t_end=10.0):
+    scene = m.scenes.hydrostatic(**options)
     ref = scene.reference
     rgh = ref.rho * ref.g * ref.depth
     t0 = time.perf_counter()
@@ -76,7 +79,10 @@ def hydrostatic(t_end=10.0):
         "bottom_p_block_means": blocks,
         "bottom_p_fitted_change_10s": float(t_end * np.polyfit(t[t > 0], pb[t > 0], 1)[0]),
         "max_speed_over_sqrt_gH": float(speed.max()),
-        "first_time_speed_above_0.05": float(t[np.argmax(speed > 0.05)]),
+        "first_time_speed_above_0.05": float(t[np.argmax(speed > 0.05)])
+        if (speed > 0.05).any()
+        else None,
+        "max_speed_after_1s_over_sqrt_gH": float(speed[t > 1.0].max()),
         "deepest_past_wall_line_dx": past,
         "cg_residual_max": r.stats["cg_residual_max"],
         "series": {
@@ -87,9 +93,9 @@ def hydrostatic(t_end=10.0):
     }
 
 
-def dam_break(t_end=10.0):
+def dam_break(options, t_end=10.0):
     a = 0.146
-    scene = m.scenes.dam_break(tank=(4 * a, 8 * a))
+    scene = m.scenes.dam_break(tank=(4 * a, 8 * a), **options)
     ref = scene.reference
     tau = 1.0 / np.sqrt(2 * ref.g / a)
     t0 = time.perf_counter()
@@ -138,16 +144,20 @@ def dam_break(t_end=10.0):
 
 
 def main():
+    plain = "--plain" in sys.argv[1:]
+    options = dict(m.scenes.PLAIN_LIQUID) if plain else {}
+    name = "long_runs" + ("_plain" if plain else "")
     out = {
         "machine": {"cpu": cpu_name(), "cores": os.cpu_count(), "device": str(jax.devices()[0])},
-        "hydrostatic": hydrostatic(),
-        "dam_break": dam_break(),
+        "options": options or "default",
+        "hydrostatic": hydrostatic(options),
+        "dam_break": dam_break(options),
     }
-    for name, rec in out.items():
-        if name == "machine":
+    for key, rec in out.items():
+        if key in ("machine", "options"):
             continue
-        print(name, {k: v for k, v in rec.items() if not isinstance(v, (dict, list))})
-    (HERE / "long_runs.json").write_text(json.dumps(out, indent=1))
+        print(key, {k: v for k, v in rec.items() if not isinstance(v, (dict, list))})
+    (HERE / f"{name}.json").write_text(json.dumps(out, indent=1))
 
     fig, ax = plt.subplots(2, 2, figsize=(13, 8))
     h = out["hydrostatic"]
@@ -160,7 +170,8 @@ def main():
     ax[0, 0].set_xlabel("t (s)")
     ax[0, 0].set_ylabel("bottom pressure / ρgH")
     ax[0, 0].legend(fontsize=8)
-    ax[0, 0].set_title("resting tank, 10 s: no drift, a large oscillation")
+    setup = "plain MPS" if plain else "default set-up"
+    ax[0, 0].set_title(f"resting tank, 10 s ({setup})")
     ax[0, 1].semilogy(s["t"], s["speed"], lw=0.6)
     ax[0, 1].axhline(0.05, color="k", ls=":", lw=1)
     ax[0, 1].set_xlabel("t (s)")
@@ -189,8 +200,8 @@ def main():
     ax[1, 1].set_ylim(-0.2, 6.2)
     ax[1, 1].set_title("snapshots (default 3a wall height drawn)")
     fig.tight_layout()
-    fig.savefig(HERE / "long_runs.png", dpi=110)
-    print("wrote", HERE / "long_runs.json")
+    fig.savefig(HERE / f"{name}.png", dpi=110)
+    print("wrote", HERE / f"{name}.json")
 
 
 if __name__ == "__main__":

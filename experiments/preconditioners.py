@@ -47,7 +47,7 @@ TOLERANCES = (1e-4, 1e-6, 1e-8)
 
 
 def run_size(resolution, t_end):
-    base = m.scenes.dam_break(resolution=resolution)
+    base = m.scenes.dam_break(resolution=resolution, **m.scenes.PLAIN_LIQUID)
     out = dict(resolution=resolution, particles=base.num_particles, fluid=base.num_fluid)
     for name in ("jacobi", "multigrid"):
         r = m.simulate(with_preconditioner(base, name), t_end, progress=False)
@@ -71,7 +71,7 @@ def growth(rows, name, key, lo=40, hi=160):
 
 
 def run_tolerance(resolution, tol):
-    scene = m.scenes.dam_break(resolution=resolution)
+    scene = m.scenes.dam_break(resolution=resolution, **m.scenes.PLAIN_LIQUID)
     scene = dataclasses.replace(scene, config=scene.config.replace(cg_tol=tol))
     a, g = scene.reference.a, scene.reference.g
     t_end = 2.8 / np.sqrt(2 * g / a)

@@ -71,7 +71,9 @@ print(json.dumps(sorted(rows)))
 
 def reference():
     """The project's scene of PySPH's set-up (its reference holds a, g and the tank)."""
-    return m.scenes.dam_break(column=(A, 2.0 * A), tank=(4.0 * A, 4.0 * A), resolution=10).reference
+    return m.scenes.dam_break(
+        column=(A, 2.0 * A), tank=(4.0 * A, 4.0 * A), resolution=10, **m.scenes.PLAIN_LIQUID
+    ).reference
 
 
 def _took(text, what):
@@ -152,7 +154,9 @@ def _cli(python):
 
 
 def project_half(resolution, preconditioner):
-    scene = m.scenes.dam_break(column=(1.0, 2.0), tank=(4.0, 4.0), resolution=resolution)
+    scene = m.scenes.dam_break(
+        column=(1.0, 2.0), tank=(4.0, 4.0), resolution=resolution, **m.scenes.PLAIN_LIQUID
+    )
     default = scene.config.preconditioner
     scene = with_preconditioner(scene, preconditioner)
     out = dict(

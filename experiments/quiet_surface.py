@@ -66,6 +66,7 @@ FIT = (2.0, 5.0)
 
 
 def quiet_tank(**options):
+    options = {"damping": 0.0, **options}  # the pair damping off unless asked (as measured)
     return m.scenes.hydrostatic(surface="extrapolated", corrected_projection=True, **options)
 
 

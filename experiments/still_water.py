@@ -1,4 +1,4 @@
-"""Still water and liquid noise: the measures of the liquid's quietness, on the default scenes.
+"""Still water and liquid noise: the measures of the liquid's quietness, on the default-size scenes.
 
 * ``tanks``: resting tanks sampled at every step: the default tank (20 rows, 0.2 m), the same
   at 40 rows, the wide shallow tank ``hydrostatic(width=0.6, depth=0.1, resolution=15)``, the
@@ -14,8 +14,8 @@
   ``0.2 a`` above the floor at every step, with its largest step-to-step jump after the impact
   peak.
 
-Writes ``experiments/still_water.json`` and ``still_water.png`` (the default, flagged free
-surface), or with ``--surface extrapolated`` ``still_water_extrapolated.json`` and ``.png``: the
+Writes ``experiments/still_water.json`` and ``still_water.png`` (plain MPS, the flagged free
+surface, undamped: the script's defaults), or with ``--surface extrapolated`` ``still_water_extrapolated.json`` and ``.png``: the
 tanks with the extrapolated surface and the corrected projection, the dam break with the
 extrapolated surface alone (with the corrected projection it throws splash over the back
 wall)::
@@ -26,7 +26,9 @@ wall)::
 ``--damping`` adds the pair damping to every scene (``damping=``, ``effects.PairDamping``) and
 appends ``_damped`` to the file names. ``--conservative`` takes the conservative projection
 (``conservative_projection=True``, the gradient the negative adjoint of the divergence) in
-every scene instead of the corrected one and appends ``_conservative``.
+every scene instead of the corrected one and appends ``_conservative``. The scenes' default
+set-up is ``--surface extrapolated --damping 0.05 --conservative``
+(``still_water_extrapolated_damped_conservative.json``).
 
 ``--t-end`` is the default and shallow tanks' duration, ``--t-fine`` the 40-row tank's.
 """
@@ -46,20 +48,17 @@ jax.config.update("jax_enable_x64", True)
 import matplotlib  # noqa: E402
 
 matplotlib.use("Agg")
-import jax.numpy as jnp  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from differentiable_benchmark import cpu_name  # noqa: E402  (experiments/ is on sys.path)
 
 import mpsas_jax as m  # noqa: E402
-from mpsas_jax import operators as ops  # noqa: E402
-from mpsas_jax.neighbors import build_pairs  # noqa: E402
-from mpsas_jax.rollout import neighbor_search  # noqa: E402
 from mpsas_jax.validation import (  # noqa: E402
     bottom_pressure,
     hydrostatic_bottom_pressure,
     isolated_fraction,
     kinetic_energy,
+    mean_number_density,
     pressure_noise,
 )
 
@@ -74,17 +73,6 @@ def _jittered(scene, seed, amplitude=0.1):
     fluid = np.asarray(scene.state.kind) == m.FLUID
     pos[fluid] += amplitude * scene.config.l0 * rng.uniform(-1, 1, size=pos[fluid].shape)
     return scene.replace(state=scene.state.replace(position=pos))
-
-
-def _mean_number_density(scene, frame):
-    """The fluid's mean number density over ``n0`` (all neighbours counted, as the solver
-    does)."""
-    c = scene.config
-    pos = jnp.asarray(frame.position)
-    idx = neighbor_search(c, scene.domain).allocate(pos).idx
-    w = ops.pair_weights(build_pairs(pos, idx, scene.domain), c.re_density * c.l0)
-    fluid = np.asarray(frame.kind) == m.FLUID
-    return float(np.asarray(ops.number_density(w))[fluid].mean() / c.n0)
 
 
 def tank(label, scene, t_end, params=None):
@@ -118,8 +106,8 @@ def tank(label, scene, t_end, params=None):
         else None,
         bottom_p_mean_over_hydrostatic=float(pb[late].mean() / exact[late].mean()),
         bottom_p_std_over_rho_g_H=float(pb[late].std() / rgh),
-        mean_number_density_over_n0_start=_mean_number_density(scene, scene.state),
-        mean_number_density_over_n0_end=_mean_number_density(scene, r.frames[-1]),
+        mean_number_density_over_n0_start=mean_number_density(scene.state, scene),
+        mean_number_density_over_n0_end=mean_number_density(r.frames[-1], scene),
         kinetic_energy_over_MgH_max_after_1s=float(ke[late].max()),
         series=dict(
             t=t[::every].tolist(),

@@ -4,11 +4,11 @@ Each case runs in its own process, so that its peak resident memory can be set b
 ``resources.estimate_bytes`` for the same particles:
 
 * ``tank``: ``hydrostatic(dim=3, resolution=12)`` with walls on every side, and with a
-  periodic span, each with the flagged surface (the default) and as the quiet tank
-  (``surface="extrapolated", corrected_projection=True``), for 1 s, sampled every 0.01 s: the
+  periodic span, each in plain MPS (``scenes.PLAIN_LIQUID``) and as the undamped quiet tank
+  (``surface="extrapolated", corrected_projection=True, damping=0``), for 1 s, sampled every 0.01 s: the
   bottom-row pressure over ``rho g (H - y_b)`` and the largest speed over ``sqrt(g H)``;
 * ``dam_break``: ``dam_break(dim=3, resolution=10, periodic_span=True)`` (the column spans the
-  tank) and the 2D ``dam_break(resolution=10)`` to ``T = 2.8``: each front's deviation from
+  tank) and the 2D ``dam_break(resolution=10)``, both plain MPS, to ``T = 2.8``: each front's deviation from
   Martin & Moyce (``validation.front_deviation``) and the largest ``|Z_3D - Z_2D| / Z_2D``;
 * ``dam_break_fine``: the same at resolution 14;
 * ``tank_long``: the damped quiet tank (``surface="extrapolated", corrected_projection=True,
@@ -16,7 +16,7 @@ Each case runs in its own process, so that its peak resident memory can be set b
   step (``still_water.tank``: the largest speed after the first second, the bottom-row pressure's
   mean and standard deviation over [1, 20] s, the mean number density); drawn in
   ``three_d_tank_long.png``; ``tank_long_conservative``: the same with the conservative
-  projection (``conservative_projection=True``);
+  projection (``conservative_projection=True``), the scenes' default set-up;
 * ``sod``: Sod's problem in the 3D duct (``shock_tube(dim=3)``) and the 2D strip at 50 and 100
   particles along the tube: L1 errors and the largest transverse speed over ``u*``.
 
@@ -96,9 +96,11 @@ def memory_record(scene) -> dict:
 
 
 def tank() -> dict:
-    out = tank_run(m.scenes.hydrostatic(dim=3, resolution=12))
-    out["periodic_span"] = tank_run(m.scenes.hydrostatic(dim=3, resolution=12, periodic_span=True))
-    quiet = dict(surface="extrapolated", corrected_projection=True)
+    out = tank_run(m.scenes.hydrostatic(dim=3, resolution=12, **m.scenes.PLAIN_LIQUID))
+    out["periodic_span"] = tank_run(
+        m.scenes.hydrostatic(dim=3, resolution=12, periodic_span=True, **m.scenes.PLAIN_LIQUID)
+    )
+    quiet = dict(surface="extrapolated", corrected_projection=True, damping=0.0)
     out["quiet"] = tank_run(m.scenes.hydrostatic(dim=3, resolution=12, **quiet))
     out["quiet_periodic_span"] = tank_run(
         m.scenes.hydrostatic(dim=3, resolution=12, periodic_span=True, **quiet)
@@ -168,8 +170,13 @@ def dam_break(resolution=10, pictures=True) -> dict:
     t_end = 2.8 / np.sqrt(2 * 9.81 / 0.146)
     out = {}
     for dim, scene in (
-        (3, m.scenes.dam_break(dim=3, resolution=resolution, periodic_span=True)),
-        (2, m.scenes.dam_break(resolution=resolution)),
+        (
+            3,
+            m.scenes.dam_break(
+                dim=3, resolution=resolution, periodic_span=True, **m.scenes.PLAIN_LIQUID
+            ),
+        ),
+        (2, m.scenes.dam_break(resolution=resolution, **m.scenes.PLAIN_LIQUID)),
     ):
         r, wall, cost = timed(scene, t_end, save_every=t_end / 56)
         fe = dam_break_front_errors(r.frames, scene)

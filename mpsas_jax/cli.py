@@ -186,7 +186,9 @@ def _run(args) -> int:
         builder = {**builder, "t_end": args.t_end}
     try:
         if builder:
-            scene = scenes.get(args.scene, **{**scene.options, **builder})
+            # the builder's own defaults for the rest (an option that resolves from others, as
+            # the projection does from corrected_projection, resolves again)
+            scene = scenes.get(args.scene, **builder)
         if pvals:
             scene = scene.replace(params=scene.params.replace(**pvals))
     except (TypeError, ValueError) as e:

@@ -6,7 +6,7 @@
 * dam break: surge front ``Z(t)`` and its mean relative deviation from Martin & Moyce (1952);
 * hydrostatic tank: bottom pressure against ``rho g H``;
 * liquid noise: the pressure noise (each particle's pressure against its neighbours' mean), the
-  share of isolated fluid particles, and the kinetic energy of the fluid;
+  share of isolated fluid particles, the kinetic energy and the mean number density of the fluid;
 * liquid at a finite sound speed: the compression front that runs up a column when gravity
   starts, against ``c``.
 """
@@ -35,6 +35,7 @@ __all__ = [
     "pressure_noise",
     "isolated_fraction",
     "kinetic_energy",
+    "mean_number_density",
     "compression_front_arrivals",
     "compression_front_speed",
 ]
@@ -327,6 +328,25 @@ def kinetic_energy(state_or_frame, scene) -> float:
     u = np.asarray(state_or_frame.velocity, np.float64)[fluid]
     m = np.asarray(scene.state.mass, np.float64)[fluid]
     return float(0.5 * np.sum(m * np.sum(u * u, -1)))
+
+
+def mean_number_density(state_or_frame, scene) -> float:
+    """The fluid's mean MPS number density over ``n0``, ``<sum_j w(r_ij)>_fluid / n0`` with
+    ``w = r_e/r - 1`` at the scene's ``r_e`` (Koshizuka & Oka 1996), every neighbour counted as
+    the solver counts it (walls and periodic images included). A liquid that gains volume
+    shows a mean below 1."""
+    import jax.numpy as jnp
+
+    from . import operators as ops
+    from .neighbors import build_pairs
+    from .rollout import neighbor_search
+
+    c = scene.config
+    pos = jnp.asarray(state_or_frame.position)
+    idx = neighbor_search(c, scene.domain).allocate(pos).idx
+    w = ops.pair_weights(build_pairs(pos, idx, scene.domain), c.re_density * c.l0)
+    fluid = np.asarray(state_or_frame.kind) == FLUID
+    return float(np.asarray(ops.number_density(w))[fluid].mean() / c.n0)
 
 
 def compression_front_arrivals(frames, scene, heights, level: float = 0.1) -> np.ndarray:

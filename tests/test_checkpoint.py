@@ -238,8 +238,8 @@ def test_resume_after_a_neighbour_reallocation_is_bit_identical(tmp_path):
 
 @pytest.mark.parametrize(
     "options",
-    [{}, dict(surface="extrapolated", conservative_projection=True, damping=0.05)],
-    ids=["flagged", "conservative_damped"],
+    [dict(m.scenes.PLAIN_LIQUID), {}],
+    ids=["plain", "default"],
 )
 def test_resume_of_a_liquid_run_is_bit_identical(tmp_path, options):
     sc = m.scenes.dam_break(resolution=6, **options)

@@ -268,3 +268,21 @@ def test_scene_option_that_is_also_a_parameter_goes_to_the_builder():
     built = m.scenes.hydrostatic(resolution=6, preloaded=True, **builder)
     assert float(built.params.sound_speed) == 30.0
     assert float(np.asarray(built.state.pressure).max()) > 0.0
+
+
+def test_projection_options_from_the_command_line(tmp_path):
+    """``--set corrected_projection=true`` alone gives the corrected projection (the
+    conservative default steps aside), ``--set conservative_projection=false`` MPS's gradient,
+    and both set true is bad input (exit 2)."""
+    for name, setting, corrected, conservative in (
+        ("corrected", "corrected_projection=true", True, False),
+        ("mps", "conservative_projection=false", False, False),
+    ):
+        out = tmp_path / name
+        argv = ["run", "hydrostatic", "--set", "resolution=6", "--set", setting]
+        assert main([*argv, "--t-end", "0.002", "--out", str(out)]) == 0
+        options = json.loads((out / "summary.json").read_text())["options"]
+        assert options["corrected_projection"] is corrected
+        assert options["conservative_projection"] is conservative
+    both = ["run", "hydrostatic", "--set", "corrected_projection=true", "--set"]
+    assert main([*both, "conservative_projection=true", "--t-end", "0.001"]) == 2

@@ -97,7 +97,9 @@ def test_damping_option_sets_the_scene_viscosity():
     c = scene.config
     assert c.has(fx.PairDamping)
     assert float(scene.params.damping_viscosity) == pytest.approx(0.05 * c.l0**2 / c.dt_max)
-    assert not m.scenes.dam_break().config.has(fx.PairDamping)
+    assert not m.scenes.dam_break(damping=0).config.has(fx.PairDamping)
+    default = m.scenes.dam_break()  # the scenes' default is the measured damping
+    assert default.config.has(fx.PairDamping) and default.options["damping"] == 0.05
     for bad in (-0.1, float("nan"), "0.1"):
         with pytest.raises(ValueError, match="damping must be a number >= 0"):
             m.scenes.dam_break(damping=bad)
@@ -132,7 +134,9 @@ def test_damped_dam_break_is_smooth_and_holds_together():
     0.5%), and the front 5.3% ahead of Martin & Moyce to T = 2.8 (11.1%): the
     damping's viscosity slows the surge. Bounds 1.5x each (the isolated share: one particle
     more)."""
-    scene = m.scenes.dam_break(surface="extrapolated", damping=m.scenes.liquid.DAMPING)
+    scene = m.scenes.dam_break(
+        surface="extrapolated", conservative_projection=False, damping=m.scenes.liquid.DAMPING
+    )
     ref = scene.reference
     tau = 1.0 / np.sqrt(2 * ref.g / ref.a)
     r = m.simulate(scene, 6.0 * tau, save_every=0.05 * tau, progress=False)

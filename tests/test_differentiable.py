@@ -125,8 +125,8 @@ def _liquid_case(label):
     last step's gradient, the Robin diagonal, the corrected projection), or that tank with the
     conservative projection and the pair damping."""
     if label == "dam break":
-        return m.scenes.dam_break(resolution=10), 0.05
-    projection = dict(corrected_projection=True)
+        return m.scenes.dam_break(resolution=10, **m.scenes.PLAIN_LIQUID), 0.05
+    projection = dict(corrected_projection=True, damping=0.0)
     if label == "conservative tank":  # the conservative projection and the pair damping
         projection = dict(conservative_projection=True, damping=0.05)
     tank = m.scenes.hydrostatic(

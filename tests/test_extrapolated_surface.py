@@ -57,7 +57,10 @@ def test_surface_rows_are_the_tank_rows():
 
 
 def _one_step_from_hydrostatic(surface):
-    scene = m.scenes.hydrostatic(surface=surface, corrected_projection=surface == "extrapolated")
+    if surface == "flagged":
+        scene = m.scenes.hydrostatic(**m.scenes.PLAIN_LIQUID)
+    else:
+        scene = m.scenes.hydrostatic(surface=surface, corrected_projection=True, damping=0.0)
     ref, l0 = scene.reference, scene.config.l0
     x = np.asarray(scene.state.position)
     fluid = np.asarray(scene.state.kind) == m.FLUID
@@ -94,7 +97,7 @@ def test_extrapolated_tank_is_quiet_for_one_and_a_half_seconds():
     bottom row's pressure over [0.5, 1.5] s 1.0048 of ``rho g (H - y_b)`` on average with a
     standard deviation of 1.15e-4 rho g H. Bounds: 1.5x the speed and the scatter, the mean
     within 0.7% (1.5x its 0.48%)."""
-    scene = m.scenes.hydrostatic(surface="extrapolated", corrected_projection=True)
+    scene = m.scenes.hydrostatic(surface="extrapolated", corrected_projection=True, damping=0.0)
     r = m.simulate(scene, 1.5, save_every=1e-9, chunk_steps=1)
     ref = scene.reference
     fluid = np.asarray(r.state.kind) == m.FLUID
@@ -142,7 +145,9 @@ def test_the_last_steps_of_a_run_leave_a_resting_layer_at_rest(steady):
     the largest step (``Liquid.steady_relaxation``, the extrapolated scenes' default), and
     jumps to 8.2e-4 (17x) with the relaxation on the current step, whose term stiffens as
     ``1/dt^2``. Bound: 0.9 of the earlier speed (1.5x the measured 0.61)."""
-    scene = _periodic_layer(m.scenes.hydrostatic(surface="extrapolated", corrected_projection=True))
+    scene = _periodic_layer(
+        m.scenes.hydrostatic(surface="extrapolated", corrected_projection=True, damping=0.0)
+    )
     c = scene.config
     assert c.material.steady_relaxation
     effects = tuple(
@@ -166,7 +171,7 @@ def test_dam_break_pressure_is_smooth_with_the_extrapolated_surface():
     pressure noise (the RMS over the fluid of each particle's pressure minus the mean of its
     fluid neighbours within 2.1 l0) is at most 0.045 rho g a. Measured 0.0400 (0.106 with the
     flagged surface, CG to 1e-8); the bound is the target the method is held to, 1.13x the measure."""
-    scene = m.scenes.dam_break(surface="extrapolated")
+    scene = m.scenes.dam_break(surface="extrapolated", conservative_projection=False, damping=0.0)
     ref = scene.reference
     tau = 1.0 / np.sqrt(2 * ref.g / ref.a)
     r = m.simulate(scene, 1.0 * tau)
@@ -180,7 +185,7 @@ def test_extrapolated_tank_runs_in_float32():
     speed 4.751e-3 sqrt(gH) and the bottom row at 1.00523 of hydrostatic (float64: 4.750e-3
     and 1.00523); bounds 1.5x the speed and the pressure's deviation. A numpy scalar in the
     surface's table would promote the step to float64, and the run would fail to trace."""
-    scene = m.scenes.hydrostatic(surface="extrapolated", corrected_projection=True)
+    scene = m.scenes.hydrostatic(surface="extrapolated", corrected_projection=True, damping=0.0)
     r = m.simulate(scene, 0.25, dtype="float32")
     assert r.state.position.dtype == np.float32 and r.state.pressure.dtype == np.float32
     ref = scene.reference

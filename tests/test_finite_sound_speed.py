@@ -19,7 +19,7 @@ from mpsas_jax.validation import (
 def _column(surface, state_relaxation=True, c=30.0):
     """The default tank (20 rows, 0.2 m) as a column at rest and at p = 0 when gravity starts,
     at sound speed ``c`` and a time step of ``0.25 l0/c``, to ``0.9 H/c``."""
-    scene = m.scenes.hydrostatic(surface=surface)
+    scene = m.scenes.hydrostatic(surface=surface, conservative_projection=False, damping=0.0)
     effects = tuple(
         dataclasses.replace(e, state_relaxation=state_relaxation) if isinstance(e, fx.Liquid) else e
         for e in scene.config.effects
@@ -97,7 +97,11 @@ def _quiet_tank_at(c, body_force_head, t_end=2.0):
     """The quiet tank (extrapolated surface, corrected projection), preloaded at ``c``, sampled
     every step: largest fluid speed / sqrt(gH) and bottom pressure / rho g (H - y_b)."""
     scene = m.scenes.hydrostatic(
-        surface="extrapolated", corrected_projection=True, sound_speed=c, preloaded=True
+        surface="extrapolated",
+        corrected_projection=True,
+        damping=0.0,
+        sound_speed=c,
+        preloaded=True,
     )
     effects = tuple(
         dataclasses.replace(e, body_force_head=True)

@@ -6,10 +6,9 @@
   on the free surface, every CG solve converged;
 * dam break, the default scene (920 fluid particles) against Martin & Moyce (1952): the front
   (the largest-x measure) on average over the points before the far wall;
-* long runs (``slow``): the dam break through the impact and the sloshing to
-  ``T = 10`` (in a tank with 8 a walls) and the tank for 10 s: nothing is NaN, no particle gets
-  through a wall, and the bottom pressure does not drift; the tank's oscillation about its mean
-  is a known defect (strict xfail).
+* long runs (``long``): the dam break through the impact and the sloshing to ``T = 10`` (in a
+  tank with 8 a walls), nothing NaN and no particle through a wall; the tank for 10 s, every
+  step, held to the still-water aims (speeds, bottom pressure, scatter, volume).
 """
 
 import numpy as np
@@ -20,6 +19,8 @@ from mpsas_jax.validation import (
     bottom_pressure,
     dam_break_front_errors,
     hydrostatic_bottom_pressure,
+    kinetic_energy,
+    mean_number_density,
     surface_flags,
 )
 
@@ -49,11 +50,11 @@ def test_hydrostatic_tank_stays_at_rest(tank_run):
     speed of any particle at any step.
 
     Measured over [0.1, 1] s (the pressure is 0 before the first solve and settles within ~20
-    steps): the mean relative error -0.83%, the worst step 2.66%, the standard deviation over
-    [0.5, 1] s 0.18% of rho g H; bounds 1.5x those. The largest speed is 0.0517 sqrt(gH); its
-    bound, 0.062, is 1.2x that (a 20% slip fails). That it is above 0.05 at all is the tank's
-    known noise growth (docs/limitations.md), which sampling every step shows (frames every 0.05 s
-    gave 0.037): the strict xfail below holds the 0.05 target."""
+    steps): the mean relative error +3.6e-4, the worst step 3.9e-4, the standard deviation over
+    [0.5, 1] s 4.1e-6 of rho g H; the largest speed 0.0103 sqrt(gH) (at 0.037 s, while the
+    unloaded column takes its load; 1.6e-4 after 0.5 s). Bounds 1.5x each. Plain MPS (``PLAIN_LIQUID``: the flagged
+    surface, MPS's gradient, no damping) reaches 0.052 sqrt(gH) in the same second and boils
+    from about 1 s (``docs/limitations.md``)."""
     scene, r = tank_run
     ref = scene.reference
     rgh = ref.rho * ref.g * ref.depth
@@ -61,33 +62,25 @@ def test_hydrostatic_tank_stays_at_rest(tank_run):
     late = t >= 0.1
     rel = pb[late] / exact[late] - 1.0
     std = pb[t >= 0.5].std() / rgh
-    over = t[speed >= 0.05]
     print(
         f"\nhydrostatic, {len(t) - 1} steps: P_bottom / rho g (H - y_b) - 1 over [0.1, 1] s: mean "
-        f"{rel.mean():+.4f}, worst {np.abs(rel).max():.4f}; std over [0.5, 1] s {std:.4f} rho g H; "
-        f"max|u|/sqrt(gH) = {speed.max():.4f} (first above 0.05 at "
-        f"{over[0] if over.size else float('nan'):.3f} s)"
+        f"{rel.mean():+.3e}, worst {np.abs(rel).max():.3e}; std over [0.5, 1] s {std:.3e} rho g H;"
+        f" max|u|/sqrt(gH) = {speed.max():.3e} (at {t[np.argmax(speed)]:.3f} s; after 0.5 s "
+        f"{speed[t >= 0.5].max():.3e})"
     )
     assert len(t) > 600
-    assert abs(rel.mean()) <= 0.0125
-    assert np.abs(rel).max() <= 0.04
-    assert std <= 0.0027
-    assert speed.max() < 0.062
+    assert abs(rel.mean()) <= 5.4e-4
+    assert np.abs(rel).max() <= 5.9e-4
+    assert std <= 6.1e-6
+    assert speed.max() < 0.0154
+    assert speed[t >= 0.5].max() < 2.4e-4
     assert r.stats["cg_residual_max"] <= scene.config.cg_check * scene.config.tolerance(np.float64)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known defect (docs/limitations.md): particle-scale noise grows in the resting "
-    "tank from about 1 s; sampled at every step the largest speed within the first second is "
-    "0.0517 sqrt(gH)",
-)
-def test_hydrostatic_tank_stays_below_five_hundredths_for_one_second(tank_run):
-    scene, r = tank_run
-    assert _tank_series(scene, r)[3].max() < 0.05
-
-
 def test_hydrostatic_tank_has_no_interior_surface_particles(tank_run):
+    """After 1 s the default tank is still a lattice with a flat top: MPS's free-surface test
+    (``validation.surface_flags``, ``FreeSurface``'s thresholds; the scene's own extrapolated
+    surface does not flag) marks its top row and no particle deeper than 3 spacings."""
     scene, r = tank_run
     flags = surface_flags(r.state, scene)
     fluid = np.asarray(r.state.kind) == m.FLUID
@@ -100,77 +93,44 @@ def test_hydrostatic_tank_has_no_interior_surface_particles(tank_run):
     assert flags[fluid & (y > surface_y - 0.5 * scene.config.l0)].all()
 
 
-@pytest.fixture(scope="module")
-def long_tank_run():
+@pytest.mark.long
+def test_hydrostatic_tank_stays_still_for_ten_seconds():
+    """A long run: the default tank for 10 s, every step (6,518 of them). After the first
+    second the largest speed stays below 0.01 sqrt(gH), the bottom row's pressure is within 1%
+    of ``rho g (H - y_b)`` on average and its standard deviation over [1, 10] s below 1% of
+    ``rho g H`` (the still-water aims); no particle gets through a wall, the fluid's mean
+    number density stays within 1% of its start (no volume gain), and the kinetic energy
+    falls. Measured: 3.36e-5 sqrt(gH), mean 1.00039, std 8.8e-8 rho g H, number
+    density 0.9820 -> 0.9822 n0, KE/(M g H) after 1 s at most 9.3e-11 (4.4e-7 in the first
+    second). Bounds 1.5x the speed, the
+    mean's distance from 1 and the scatter (20 s: ``experiments/still_water.py --conservative``).
+    Plain MPS boils here: 0.2-0.35 sqrt(gH) from about 1 s, the bottom pressure's standard
+    deviation 0.36-0.43 rho g H (``experiments/long_runs_plain.json``)."""
     scene = m.scenes.hydrostatic()
-    # a frame about every 5 steps (1,300 of them; the step is 1.53 ms): the bottom pressure
-    # oscillates from step to step (see the xfail below), and a mean over 0.05 s frames (130)
-    # has a standard error of about 5% of rho g H, the size of the drift to detect; from every
-    # 5th step the late mean's standard error over 0.5 s blocks is 1.6% (measured)
-    r = m.simulate(scene, 10.0, save_every=7.5e-3, chunk_steps=5)
-    ref = scene.reference
-    rgh = ref.rho * ref.g * ref.depth
-    t = np.array([f.time for f in r.frames])
-    pb = np.array([bottom_pressure(f, scene) for f in r.frames]) / rgh
-    fluid = np.asarray(r.state.kind) == m.FLUID
-    speed = np.array(
-        [np.sqrt(np.sum(np.asarray(f.velocity)[fluid] ** 2, -1)).max() for f in r.frames]
-    ) / np.sqrt(ref.g * ref.depth)
-    return scene, r, t, pb, speed
-
-
-@pytest.mark.long
-def test_hydrostatic_tank_ten_seconds_without_drift(long_tank_run):
-    """A long run: the default tank for 10 s. Nothing is NaN, no particle gets through
-    a wall, and the bottom pressure does not drift: its mean over the last 5 s is within 5% of
-    its mean over the first 0.5 s (the frames after the start, whose pressure is 0 before the
-    first solve; and of the hydrostatic ``rho g (H - y)`` at the bottom
-    particles' depth) within the scatter of the boiling state, and so does a straight line
-    fitted through all 10 s. The oscillation about that mean is another matter (the xfail below)."""
-    scene, r, t, pb, speed = long_tank_run
+    r = m.simulate(scene, 10.0, save_every=1e-9, chunk_steps=1)
     assert r.frames[-1].time == pytest.approx(10.0)
-    dx = scene.reference.depth / scene.options["resolution"] / (np.sqrt(3.0) / 2.0)
-    past = _inside_the_tank(scene, r.frames, scene.reference.width, dx)
-    start, late = pb[(t > 0.0) & (t <= 0.5)].mean(), pb[t >= 5.0].mean()
-    slope = np.polyfit(t[t > 0], pb[t > 0], 1)[0]
-    blocks = [pb[(t >= 5.0 + 0.5 * k) & (t < 5.5 + 0.5 * k)].mean() for k in range(10)]
-    y0 = np.asarray(scene.state.position)[:, 1]
-    fluid0 = np.asarray(scene.state.kind) == m.FLUID
-    bottom0 = fluid0 & (y0 < scene.config.l0)
-    hydro = 1.0 - y0[bottom0].mean() / scene.reference.depth  # rho g (H - y) / rho g H
+    ref = scene.reference
+    dx = ref.depth / scene.options["resolution"] / (np.sqrt(3.0) / 2.0)
+    past = _inside_the_tank(scene, r.frames, ref.width, dx)
+    t, pb, exact, speed = _tank_series(scene, r)
+    late = t > 1.0
+    rel = pb[late] / exact[late]
+    std = pb[late].std() / (ref.rho * ref.g * ref.depth)
+    mgh = float(np.asarray(scene.state.mass)[np.asarray(scene.state.kind) == m.FLUID].sum())
+    mgh *= ref.g * ref.depth
+    ke = np.array([kinetic_energy(f, scene) for f in r.frames]) / mgh
+    nd0, nd = mean_number_density(scene.state, scene), mean_number_density(r.state, scene)
     print(
-        f"\nhydrostatic 10 s: P_bottom/rho g H first 0.5 s {start:.4f}, last 5 s {late:.4f} "
-        f"(block standard error {np.std(blocks) / np.sqrt(10):.4f}; hydrostatic at that "
-        f"depth {hydro:.4f}), fitted change over 10 s {10 * slope:+.4f}; "
-        f"std over the last 5 s {pb[t >= 5.0].std():.4f}, max|u|/sqrt(gH) {speed.max():.3f}, "
-        f"deepest excursion past a wall line {past:.3f} dx"
+        f"\nhydrostatic 10 s, {len(t) - 1} steps, after 1 s: max|u|/sqrt(gH) "
+        f"{speed[late].max():.3e}, P_bottom/rho g (H - y_b) {rel.mean():.5f}, std {std:.3e} "
+        f"rho g H; number density {nd0:.4f} -> {nd:.4f} n0; KE/MgH max {ke[late].max():.2e} "
+        f"(first second {ke[~late].max():.2e}); deepest excursion past a wall line {past:.3f} dx"
     )
-    # From about 1 s the tank boils (the xfail below), and the boiling state is chaotic: the
-    # late mean and the fitted change are those of one realisation. Measured over five (this
-    # run, the same run with the operators' sums in another order, and three with the fluid
-    # moved by 1e-9 l0 at random): late/start - 1 from -0.007 to +0.051, the fitted change
-    # from -0.015 to +0.063, late/hydrostatic - 1 from -0.015 to +0.043. The bounds are 1.5x
-    # the largest of each; a drift of the mean beyond that scatter still fails.
-    assert abs(late / start - 1.0) <= 0.077
-    assert abs(late / hydro - 1.0) <= 0.065
-    assert abs(10.0 * slope) <= 0.095
-
-
-@pytest.mark.long
-@pytest.mark.xfail(
-    strict=True,
-    reason="known defect (docs/limitations.md): particle-scale noise grows under the "
-    "hydrostatic pressure from about 1 s (it starts in the top rows, strongest at the walls) "
-    "and saturates near 0.2-0.35 sqrt(gH); the free-surface flags then flip for 1-5 particles "
-    "a step, and the bottom pressure oscillates about its undrifted mean with a standard "
-    "deviation of 0.36-0.43 rho g H from step to step (measured: max speed 0.32 sqrt(gH))",
-)
-def test_hydrostatic_tank_ten_seconds_stays_quiet(long_tank_run):
-    """The same run held to the 1 s test's quietness: speeds below 0.05 sqrt(gH) and the bottom
-    pressure's standard deviation over the last 5 s within 5% of rho g H."""
-    scene, r, t, pb, speed = long_tank_run
-    assert speed.max() < 0.05
-    assert pb[t >= 5.0].std() <= 0.05
+    assert speed[late].max() < 5.0e-5
+    assert abs(rel.mean() - 1.0) <= 5.9e-4
+    assert std <= 1.3e-7
+    assert abs(nd / nd0 - 1.0) <= 0.01
+    assert ke[late].max() < ke[~late].max()
 
 
 def test_dam_break_front_follows_martin_moyce():
@@ -184,13 +144,11 @@ def test_dam_break_front_follows_martin_moyce():
         f"{fe['front_deviation_connected']:.4f}) over {len(fe['points'])} points"
     )
     assert len(fe["points"]) >= 8
-    # measured 0.1009 (connected water 0.0943; 0.1025 and 0.0928 with CG to 1e-8 instead of
-    # the scene's 1e-6), the front ahead of the experiment; 10% above.
-    # The farthest particle sets the front, so the figure carries single-particle noise: the
-    # same run with the density error added on top of the carried pressure (a change of
-    # 1/(c dt)^2 weight) gives 0.0988 to T = 2.8, against 0.111 to T = 2.8 for this one
-    # (experiments/finite_sound_speed.json)
-    assert fe["front_deviation"] <= 0.111
+    # measured 0.0596 (connected water 0.0574), the front ahead of the experiment; the bound is
+    # the liquid's aim of 8% (1.34x the measure: the farthest particle sets the front, so the
+    # figure carries single-particle noise). Plain MPS (PLAIN_LIQUID) gives 0.1009 here: the
+    # pair damping's viscosity slows the surge, and it falls with l0 (docs/limitations.md)
+    assert fe["front_deviation"] <= 0.08
     assert r.stats["cg_residual_max"] <= scene.config.cg_check * scene.config.tolerance(np.float64)
 
 
@@ -217,10 +175,13 @@ def test_dam_break_runs_to_T10_through_impact_and_sloshing():
     back into the tank: nothing is NaN and no particle gets through a wall.
 
     The tank's walls are 8 a tall instead of the default 3 a: the jet runs up the far wall to
-    5.3 a (within a/4 of it; T ~ 7.8) and single particles above it to 6.2 a, which the default
-    walls would not keep in the tank. By T = 10 the water at the far wall has fallen back to
-    1.4 a, 0.26 of its peak (the sloshing has turned); the bound is 0.8 (measured 0.53 and 0.26
-    in two versions of the scheme: it holds the turn, not its timing)."""
+    2.66 a (within a/4 of it; T ~ 6.3; plain MPS, undamped: 5.3 a) and a single particle of
+    spray, thrown from the jet at T ~ 4.5, flies to 6.7 a and lands on the back wall at T ~ 9,
+    which the default walls would not keep in the tank. By T = 10 the water at the far wall
+    has fallen back to 0.71 a, 0.27 of its peak (the sloshing has turned); the bound is 0.8
+    (measured 0.53, 0.26 and 0.27 in three versions of the scheme: it holds the turn, not its
+    timing). The run-up's bound, 2 a, is 0.75 of the measure: the damping's viscosity sets it
+    (``docs/limitations.md``), and no experiment is held here."""
     a = 0.146
     scene = m.scenes.dam_break(tank=(4 * a, 8 * a))
     width = scene.reference.tank_width
@@ -238,7 +199,7 @@ def test_dam_break_runs_to_T10_through_impact_and_sloshing():
         f" a, at the end {at_wall[-1] / a:.2f} a; back-wall height after T = 6 {back / a:.2f} a, "
         f"deepest excursion past a wall line {past:.3f} dx"
     )
-    assert at_wall.max() > 3 * a  # the jet ran up the far wall
+    assert at_wall.max() > 2 * a  # the jet ran up the far wall
     assert at_wall[-1] < 0.8 * at_wall.max()  # and fell back
 
 

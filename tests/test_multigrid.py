@@ -113,13 +113,14 @@ def test_periodic_helmholtz_system_matches_jacobi():
 
 def test_iterations_do_not_grow_with_resolution():
     """The resting tank at 20 and at 80 rows (16x the particles), solved from zero: the
-    multigrid iterations grow 28 -> 32 (1.14x; held to 1.2x), Jacobi's 56 -> 180-odd."""
+    multigrid iterations grow 29 -> 33 (1.14x; held to 1.2x), Jacobi's 56 -> 200."""
     its = {}
     for res in (20, 80):
         sc = m.scenes.hydrostatic(resolution=res)
         its[res] = [
             int(cold_solve(sc, pc)[2]) for pc in (sc.config.preconditioner.multigrid, Jacobi())
         ]
+    print(f"\niterations (multigrid, Jacobi) at 20 and 80 rows: {its}")
     assert its[80][0] <= 1.2 * its[20][0], its
     assert its[80][1] >= 2.5 * its[20][1], its  # the problem is one where Jacobi's count grows
 

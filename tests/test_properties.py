@@ -1,5 +1,5 @@
 """Property tests (hypothesis): random valid Riemann problems stay finite and positive, randomly
-jittered hydrostatic tanks stay stable, and float32 agrees with float64 on Sod."""
+jittered hydrostatic tanks settle, and float32 agrees with float64 on Sod."""
 
 import dataclasses
 
@@ -42,7 +42,7 @@ def test_random_riemann_problems_stay_finite_and_positive(log_rho_ratio, log_p_r
 
 
 @settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@example(amplitude=0.15, seed=453)  # failed when the mean was taken every 5th step (see below)
+@example(amplitude=0.15, seed=453)  # once failed in plain MPS (see below)
 @given(amplitude=st.floats(0.0, 0.15), seed=st.integers(0, 2**31 - 1))
 def test_jittered_hydrostatic_tank_stays_stable(amplitude, seed):
     """The default tank (340 fluid particles) with every fluid particle moved by a uniform
@@ -52,18 +52,16 @@ def test_jittered_hydrostatic_tank_stays_stable(amplitude, seed):
       wall line by ``dx``), on the floor or either side;
     * no fluid particle moves faster than ``sqrt(2 g H)``, the speed of water that fell the
       whole depth (the water starts at rest; only a numerical instability exceeds it);
-    * the bottom pressure, averaged over every step after the first 0.05 s, is within 10% of
-      the hydrostatic ``rho g (H - y)`` at the bottom particles' depth. The bottom pressure
-      swings from step to step (standard deviation about 0.3-0.45 rho g H, lag-1
-      autocorrelation -0.44; ``test_liquid.py``'s xfail), so the mean needs every step: from
-      every 5th step (66 samples) its standard error is about 5%, and hypothesis found a
-      jitter (0.15 dx, seed 453) whose every-5th-step mean came out 1.093 against 0.976, while
-      its every-step mean is 0.981 (a CI run, then runs on this machine; the per-phase
-      means of every 5th step of that run range over 0.93-1.10). Every step (327 samples)
-      gives a standard error under 2%.
-
-    Even a 2% jitter stirs the water to 0.17 sqrt(gH) within the 0.5 s (measured), so
-    "stable" here means bounded, not quiet: that is the open defect of the resting tank.
+    * over (0.45, 0.5] s the water has settled: measured at the largest jitter (0.15 dx; seeds
+      453, 1, 2, 3) the largest speed is 3.0-3.7e-3 sqrt(gH) (1.7e-4 unjittered); bound 1.5x
+      the worst, 0.0055;
+    * the bottom pressure, averaged over every step after the first 0.05 s, is within 2.5% of
+      the hydrostatic ``rho g (H - y)`` at the bottom particles' depth (measured 0.9835-0.9866
+      at 0.15 dx, the settling's first steps included; 1.0003 unjittered; bound 1.5x the
+      worst). Every step is taken: hypothesis once found a jitter (0.15 dx, seed 453) whose
+      every-5th-step mean missed a 10% bound in plain MPS (``PLAIN_LIQUID``), whose bottom
+      pressure swings from step to step by 0.3-0.45 rho g H; plain MPS never settles (a 2%
+      jitter stirs it to 0.17 sqrt(gH) within the 0.5 s).
     """
     sc = m.scenes.hydrostatic()
     ref = sc.reference
@@ -87,7 +85,14 @@ def test_jittered_hydrostatic_tank_stays_stable(amplitude, seed):
     pb = np.array([bottom_pressure(f, sc) for f in r.frames]) / rgh
     y0 = np.asarray(pos)[:, 1]
     hydro = 1.0 - y0[fluid & (y0 < sc.config.l0)].mean() / ref.depth
-    assert pb[t > 0.05].mean() == pytest.approx(hydro, rel=0.10)
+    late = [f for f in r.frames if f.time > 0.45]
+    settled = max(np.linalg.norm(np.asarray(f.velocity)[fluid], axis=-1).max() for f in late)
+    print(
+        f"jitter {amplitude:.3f} dx, seed {seed}: bottom {pb[t > 0.05].mean() / hydro:.4f} of "
+        f"hydrostatic, speed over (0.45, 0.5] s {settled / np.sqrt(ref.g * ref.depth):.2e}"
+    )
+    assert settled / np.sqrt(ref.g * ref.depth) < 0.0055
+    assert pb[t > 0.05].mean() == pytest.approx(hydro, rel=0.025)
 
 
 def test_strong_shock_reflection_at_a_closed_end_stays_in_the_tube():

@@ -50,7 +50,8 @@ def test_params_are_those_of_the_scene_effects():
     ]  # fmt: skip
     dam = m.scenes.dam_break(resolution=8)
     assert dam.params.names() == [
-        "gravity", "relaxation", "rest_density", "restitution", "sound_speed", "viscosity"
+        "damping_viscosity", "gravity", "relaxation", "rest_density", "restitution",
+        "sound_speed", "viscosity",
     ]  # fmt: skip
     with pytest.raises(ValueError, match=r"valid names are \['av_alpha'"):
         gas.params.replace(viscosity=1.0)

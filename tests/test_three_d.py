@@ -80,9 +80,11 @@ def test_flagged_surface_marks_the_top_row_only(dim):
     row of fluid particles, in 2D and in 3D; Koshizuka & Oka's 0.97 would flag the second
     plane of the face-centred cubic lattice too (0.955 n0)."""
     if dim == 3:
-        scene = m.scenes.hydrostatic(dim=3, resolution=8, periodic_span=True)
+        scene = m.scenes.hydrostatic(
+            dim=3, resolution=8, periodic_span=True, **m.scenes.PLAIN_LIQUID
+        )
     else:
-        scene = m.scenes.hydrostatic(resolution=10)
+        scene = m.scenes.hydrostatic(resolution=10, **m.scenes.PLAIN_LIQUID)
     c, ref = scene.config, scene.reference
     fs = c.get(m.effects.FreeSurface)
     assert fs.beta == pytest.approx(0.97 if dim == 2 else 0.9326, abs=1e-4)
@@ -115,11 +117,13 @@ def test_3d_tank_stays_at_rest(tank_run):
     ratio = [bottom_pressure(f, scene) / hydrostatic_bottom_pressure(f, scene) for f in late]
     speed = max(np.abs(np.asarray(f.velocity)[fluid]).max() for f in r.frames)
     speed /= np.sqrt(ref.g * ref.depth)
-    # measured: the bottom row within 3.2% of hydrostatic from 0.1 s, and speeds up to 0.069
-    # sqrt(gH); held to 1.5x both. The top plane's p = 0 puts the surface half a plane low,
-    # 1/15 of the head at 8 planes: the bottom row's error is of that order
-    assert np.max(np.abs(np.array(ratio) - 1.0)) < 0.047
-    assert speed < 0.10
+    print(f"3D tank: bottom within {np.max(np.abs(np.array(ratio) - 1.0)):.4f}, speed {speed:.4f}")
+    # measured: the bottom row within 0.33% of hydrostatic from 0.1 s, and speeds up to 0.0139
+    # sqrt(gH) (as the unloaded column takes its load); held to 1.5x both. Plain MPS
+    # (PLAIN_LIQUID) misses by 3.2% and reaches 0.069: its top plane's p = 0 puts the surface
+    # half a plane low, 1/15 of the head at 8 planes
+    assert np.max(np.abs(np.array(ratio) - 1.0)) < 0.005
+    assert speed < 0.021
     assert np.asarray(r.state.position).shape[1] == 3
 
 
@@ -138,11 +142,15 @@ def test_3d_dam_break_front_follows_experiment():
         times[dim] = np.array([float(f.time) for f in r.frames])
         fronts[dim] = np.array([dam_break_front(f, scene) for f in r.frames])
     n = min(len(fronts[2]), len(fronts[3]))
-    # measured: the fronts 3.6% apart at most, the 3D one 4.5% from experiment on average (2D:
-    # 2.1%) at this coarse resolution (82 fluid particles in 2D); held to 1.5x
-    assert np.max(np.abs(fronts[3][:n] - fronts[2][:n]) / fronts[2][:n]) < 0.054
+    # measured: the fronts 2.5% apart at most, the 3D one 2.3% from experiment on average (2D:
+    # 2.8%) at this coarse resolution (82 fluid particles in 2D); held to 1.5x. Plain MPS
+    # (PLAIN_LIQUID): 3.6% apart, 4.5% from experiment (2D 2.1%)
     dev = front_deviation(times[3], fronts[3], scenes[3].reference)["mean_relative_deviation"]
-    assert dev < 0.067
+    dev2 = front_deviation(times[2], fronts[2], scenes[2].reference)["mean_relative_deviation"]
+    gap = np.max(np.abs(fronts[3][:n] - fronts[2][:n]) / fronts[2][:n])
+    print(f"3D dam break: fronts {gap:.4f} apart, 3D {dev:.4f} from experiment (2D {dev2:.4f})")
+    assert gap < 0.037
+    assert dev < 0.035
 
 
 @pytest.mark.long
@@ -256,10 +264,11 @@ def test_3d_gradient_is_the_derivative_and_vmap_equals_single_runs():
 
 
 def test_3d_walled_tank_holds_its_water():
-    """The 3D tank with walls on every side (6 planes deep, 0.3 s): the bottom row at the
-    hydrostatic pressure, speeds small, and no particle through a wall."""
+    """The 3D tank of plain MPS (``PLAIN_LIQUID``) with walls on every side (6 planes deep,
+    0.3 s): the bottom row at the hydrostatic pressure, speeds small, and no particle through a
+    wall."""
     jax.config.update("jax_enable_x64", True)
-    scene = m.scenes.hydrostatic(dim=3, resolution=6)
+    scene = m.scenes.hydrostatic(dim=3, resolution=6, **m.scenes.PLAIN_LIQUID)
     r = m.simulate(scene, 0.3, save_every=0.05, progress=False)
     ref = scene.reference
     fluid = np.asarray(scene.state.kind) == m.FLUID
@@ -284,7 +293,7 @@ def test_3d_quiet_tank_stays_below_five_hundredths_for_one_second():
     the 0.05 ``sqrt(gH)`` of a resting tank, and the bottom row at its hydrostatic pressure."""
     jax.config.update("jax_enable_x64", True)
     scene = m.scenes.hydrostatic(
-        dim=3, resolution=6, surface="extrapolated", corrected_projection=True
+        dim=3, resolution=6, surface="extrapolated", corrected_projection=True, damping=0.0
     )
     r = m.simulate(scene, 1.0, save_every=1e-9, chunk_steps=50, progress=False)
     ref = scene.reference

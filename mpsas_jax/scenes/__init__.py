@@ -9,6 +9,8 @@ from .blast import noh as noh
 from .blast import sedov as sedov
 from .gas import shock_tube as shock_tube
 from .gas import shock_tube_for as shock_tube_for
+from .liquid import DAMPING as DAMPING
+from .liquid import PLAIN_LIQUID as PLAIN_LIQUID
 from .liquid import DamBreakReference as DamBreakReference
 from .liquid import dam_break as dam_break
 from .tank import HydrostaticReference as HydrostaticReference

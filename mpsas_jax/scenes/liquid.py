@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import types
 
 import numpy as np
 
@@ -16,7 +17,7 @@ from ..resources import check_memory
 from ..state import Params, params_for
 from .base import Scene, check_flag, lattice_rows, make_state, tank_lattice, tank_lattice_3d
 
-__all__ = ["dam_break", "DamBreakReference"]
+__all__ = ["dam_break", "DamBreakReference", "DAMPING", "PLAIN_LIQUID"]
 
 WALL_LAYERS = 3
 DUMMY_LAYERS = 2
@@ -25,14 +26,14 @@ DUMMY_LAYERS = 2
 #: (2D: 30 within 3.1 l0), and every pair operator costs in proportion: at 2.1 l0 the 3D dam
 #: break (resolution 10, periodic span) runs 2.45x faster with its front 6.9% from Martin &
 #: Moyce (7.1% at 3.1 l0) and within 3.7% of the 2D front (4.4%), and the walled resting
-#: tank's largest speed over [0.1, 1] s falls from 0.107 to 0.075 sqrt(gH) (measured with the
-#: surface threshold 0.97; ``docs/validation.md``)
+#: tank's largest speed over [0.1, 1] s falls from 0.107 to 0.075 sqrt(gH) (measured in plain
+#: MPS, ``PLAIN_LIQUID``, with the surface threshold 0.97; ``docs/validation.md``)
 LAPLACIAN_RADIUS = {2: 3.1, 3: 2.1}
 #: the liquid's number-density (and gradient) radius in ``l0``
 RE_DENSITY = 2.1
 #: height of the open sky above a tank, in tank heights: the impact on the far wall throws
-#: single particles up to 8.5 a (default dam break, T <= 6), and a particle leaving the box ends
-#: the run
+#: single particles up to 5.3 a by T = 6 (the default dam break; up to 8.5 a in plain MPS), and
+#: a particle leaving the box ends the run
 SKY = 4.0
 
 
@@ -77,6 +78,12 @@ def surface_beta(dim: int) -> float:
 #: mode of the step linearised about the 20-row quiet tank decays, the slowest at 0.46/s
 #: (``docs/method.md``, ``experiments/pair_damping.json``)
 DAMPING = 0.05
+#: the liquid scenes' options for plain MPS (Koshizuka & Oka 1996): ``p = 0`` on flagged surface
+#: particles, MPS's pressure gradient, no pair damping; ``dam_break(**PLAIN_LIQUID)``. The resting
+#: tank boils from about 1 s with them (``docs/limitations.md``)
+PLAIN_LIQUID = types.MappingProxyType(
+    {"surface": "flagged", "conservative_projection": False, "damping": 0.0}
+)
 #: the free-surface models a liquid scene may use (``surface=``)
 SURFACES = ("flagged", "extrapolated")
 #: the density-error relaxation of the extrapolated surface: measured at ``x^n`` the error
@@ -84,19 +91,24 @@ SURFACES = ("flagged", "extrapolated")
 EXTRAPOLATED_RELAXATION = 0.01
 
 
-def _check_surface(surface, corrected_projection, conservative_projection=False):
-    """``(surface, corrected_projection, conservative_projection)``, checked."""
+def _check_surface(surface, corrected_projection, conservative_projection=None):
+    """``(surface, corrected_projection, conservative_projection)``, checked; a
+    ``conservative_projection`` of ``None`` (the scenes' default) is the conservative projection
+    unless ``corrected_projection`` asks for the corrected one."""
     if surface not in SURFACES:
         raise ValueError(
             f"surface must be one of {SURFACES}, got {surface!r} (on the command line: "
             "--set surface=extrapolated)"
         )
     corrected = check_flag("corrected_projection", corrected_projection)
+    if conservative_projection is None:
+        conservative_projection = not corrected
     conservative = check_flag("conservative_projection", conservative_projection)
     if corrected and conservative:
         raise ValueError(
             "corrected_projection and conservative_projection are two gradients for the same "
-            "projection: set one of them (on the command line: --set corrected_projection=false)"
+            "projection: set one of them (on the command line: --set corrected_projection=true "
+            "alone, or --set conservative_projection=false)"
         )
     return surface, corrected, conservative
 
@@ -352,13 +364,13 @@ def dam_break(
     g: float = 9.81,
     t_end: float | None = None,
     hexagonal: bool = True,
-    surface: str = "flagged",
+    surface: str = "extrapolated",
     corrected_projection: bool = False,
     dim: int = 2,
     span: float | None = None,
     periodic_span: bool = False,
-    damping: float = 0.0,
-    conservative_projection: bool = False,
+    damping: float = DAMPING,
+    conservative_projection: bool | None = None,
 ) -> Scene:
     """Collapse of a water column (Martin & Moyce 1952; Koshizuka & Oka 1996).
 
@@ -373,12 +385,15 @@ def dam_break(
       hexagonal: start on a hexagonal lattice (default; rows ``dx sqrt(3)/2`` apart, the column
         height and the tank rounded to whole rows) or a square one, on which a resting liquid
         is not in a stable equilibrium (``experiments/hydrostatic_diagnosis.py``).
-      surface: ``"flagged"`` (default, :class:`~mpsas_jax.effects.FreeSurface`) or
-        ``"extrapolated"`` (:class:`~mpsas_jax.effects.ExtrapolatedSurface`, see
-        :func:`_liquid_config`): the pressure noise at ``T = 1`` falls from 0.11 to 0.03 ρga.
+      surface: ``"extrapolated"`` (default, :class:`~mpsas_jax.effects.ExtrapolatedSurface`,
+        see :func:`_liquid_config`) or ``"flagged"`` (:class:`~mpsas_jax.effects.FreeSurface`,
+        MPS's ``p = 0`` on flagged particles): the pressure noise at ``T = 1`` is 0.03 ρga
+        against 0.11 in plain MPS (``PLAIN_LIQUID``; on the command line ``--set
+        surface=flagged --set conservative_projection=false --set damping=0``).
       corrected_projection, conservative_projection: :class:`~mpsas_jax.effects.Liquid`'s
-        projection gradients (one at most); the corrected one throws splash over the back wall
-        (``docs/limitations.md``).
+        projection gradients (one at most). ``conservative_projection=None`` (default) is the
+        conservative one unless ``corrected_projection=True``; ``False`` for both is MPS's
+        gradient. The corrected one throws splash over the back wall (``docs/limitations.md``).
       dim: 2 (default) or 3. In 3D the column is ``a x h x span`` and spans the tank (walls on
         every side, ``z`` across), on the face-centred cubic lattice with nearest neighbours
         about ``a/resolution`` apart: ``round(sqrt(2) resolution)`` planes across ``a``,
@@ -387,7 +402,8 @@ def dam_break(
         whole planes.
       periodic_span: 3D only: the span is periodic instead of walled (a slice of an infinitely
         wide tank; the span is rounded to an even number of planes).
-      damping: the pair damping's number ``alpha`` (see :func:`~mpsas_jax.scenes.hydrostatic`).
+      damping: the pair damping's number ``alpha`` (default ``DAMPING``, 0.05; 0 leaves the
+        term out; see :func:`~mpsas_jax.scenes.hydrostatic`).
 
     The kernel unit is ``l0 = sqrt(dx dy)`` in 2D and the cube root of the particle volume in 3D.
     """

@@ -11,6 +11,7 @@ from ..resources import check_memory
 from ..state import FLUID, State
 from .base import Scene, check_flag, lattice_rows
 from .liquid import (
+    DAMPING,
     FCC_L0_PER_PLANE,
     _check_dim,
     _check_positive,
@@ -75,15 +76,15 @@ def hydrostatic(
     g: float = 9.81,
     t_end: float = 1.0,
     hexagonal: bool = True,
-    surface: str = "flagged",
+    surface: str = "extrapolated",
     corrected_projection: bool = False,
     dim: int = 2,
     span: float | None = None,
     periodic_span: bool = False,
     sound_speed: float = 1500.0,
     preloaded: bool = False,
-    damping: float = 0.0,
-    conservative_projection: bool = False,
+    damping: float = DAMPING,
+    conservative_projection: bool | None = None,
 ) -> Scene:
     """Water at rest in a tank: the bottom pressure must settle at ``rho g H``.
 
@@ -93,12 +94,11 @@ def hydrostatic(
         to whole columns of ``dx``).
       hexagonal: hexagonal lattice (default) or square (see :func:`dam_break`).
       surface, corrected_projection, conservative_projection: the free-surface model and the
-        projection's gradient (see :func:`dam_break`). ``surface="extrapolated",
-        corrected_projection=True`` is the quiet tank: over (1, 2] s its largest speed is 0.020
-        ``sqrt(g H)`` against 0.16 flagged. For still water take ``surface="extrapolated",
-        conservative_projection=True, damping=liquid.DAMPING``: below 2e-4 ``sqrt(g H)`` after
-        the first second, over 20 s at 20 rows and in a wide shallow tank and over 10 s at 40
-        rows (``docs/validation.md``).
+        projection's gradient (see :func:`dam_break`). The defaults (the extrapolated surface,
+        the conservative projection, ``damping=DAMPING``) keep still water still: below 2e-4
+        ``sqrt(g H)`` after the first second, over 20 s at 20 rows and in a wide shallow tank
+        and over 10 s at 40 rows (``docs/validation.md``). ``surface="flagged",
+        conservative_projection=False, damping=0`` (plain MPS) boils from about 1 s.
       dim, span, periodic_span: a 3D tank (``dim=3``) on the face-centred cubic lattice, with
         ``resolution`` planes over the depth, ``span`` across (default ``width``) and walls on
         every side unless ``periodic_span`` (see :func:`dam_break`).
@@ -112,7 +112,7 @@ def hydrostatic(
         ``params.sound_speed`` starts out of balance.
       damping: the pair damping's number ``alpha``: :class:`~mpsas_jax.effects.PairDamping`,
         an artificial viscosity ``nu_d = alpha l0^2/dt_max`` that vanishes with ``l0``; 0
-        (default) leaves the term out. ``liquid.DAMPING`` (0.05) is the measured choice: with
+        leaves the term out. The default, ``DAMPING`` (0.05), is the measured choice: with
         the corrected projection the quiet tank stays still for 20 s at 20 rows only, with the
         conservative one at 40 rows and in the shallow tank too (``docs/validation.md``).
     """
