@@ -12,7 +12,7 @@ from mpsas_jax import effects as fx
 from mpsas_jax import operators as ops
 from mpsas_jax.neighbors import build_pairs
 from mpsas_jax.rollout import neighbor_search
-from mpsas_jax.validation import bottom_pressure, hydrostatic_bottom_pressure
+from mpsas_jax.validation import bottom_pressure, dam_break_front, hydrostatic_bottom_pressure
 
 
 def _cloud_geometry(seed=0):
@@ -96,12 +96,13 @@ def _far_wall_probe(scene):
 
 
 def test_at_a_finite_sound_speed_the_impact_spreads_over_steps():
-    """The dam break (resolution 20, extrapolated surface, conservative projection,
+    """The default dam break (resolution 20, extrapolated surface, conservative projection,
     ``damping=DAMPING``) at c = 30 m/s to T = 4, every step: the far wall's pressure at 0.2 a
     rises to its peak over several steps and falls smoothly. Measured: peak 17.0 rho g a at
     T = 3.37, the largest step-to-step jump after it 0.074 of the peak and before it 0.101 (at
     1500 m/s the impact is a one-step spike, 65 rho g a and a jump of 0.48 after it:
-    ``docs/limitations.md``); bounds 1.5x the measured jumps."""
+    ``docs/limitations.md``); bounds 1.5x the measured jumps. The front to T = 2.8 is where the
+    same scene's at 1500 m/s is: measured at most 0.68% apart (the aim 2%; bound 1.5x)."""
     scene = m.scenes.dam_break(
         surface="extrapolated", conservative_projection=True, damping=m.scenes.liquid.DAMPING
     )
@@ -116,7 +117,20 @@ def test_at_a_finite_sound_speed_the_impact_spreads_over_steps():
     jump = np.abs(np.diff(p[peak:])).max() / p[peak]
     rise = np.abs(np.diff(p[: peak + 1])).max() / p[peak]
     T = r.frames[peak].time / tau
-    print(f"peak {p[peak]:.2f} rho g a at T = {T:.2f}, jumps: after {jump:.3f}, before {rise:.3f}")
+    incompressible = m.simulate(
+        m.scenes.dam_break(), 2.8 * tau, save_every=0.05 * tau, progress=False
+    ).frames
+    t_inc = np.array([f.time for f in incompressible])
+    z_inc = np.array([dam_break_front(f, scene) for f in incompressible])
+    early = [f for f in r.frames if f.time <= 2.8 * tau + 1e-12]
+    t30 = np.array([f.time for f in early])
+    z30 = np.array([dam_break_front(f, scene) for f in early])
+    gap = np.max(np.abs(z_inc - np.interp(t_inc, t30, z30)) / z_inc)
+    print(
+        f"peak {p[peak]:.2f} rho g a at T = {T:.2f}, jumps: after {jump:.3f}, before {rise:.3f}; "
+        f"front at most {gap:.4f} from the run at 1500 m/s"
+    )
+    assert gap <= 0.0102
     assert 3.0 < T < 3.8
     assert jump <= 0.11
     assert rise <= 0.15

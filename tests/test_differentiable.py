@@ -161,10 +161,16 @@ def liquid_gradients(label):
     )
 
 
-# the dam break's case (about 80 s) runs with ``pytest -m long``, keeping the default run
-# under 12 minutes; the tank's exercises the same adjoint with the extrapolated surface
+# the dam break's case (about 80 s) and the corrected projection's tank (about 45 s) run with
+# ``pytest -m long``, keeping the default run under 12 minutes; the conservative tank, the
+# scenes' default set-up, exercises the same adjoint with the extrapolated surface
 @pytest.mark.parametrize(
-    "label", [pytest.param("dam break", marks=pytest.mark.long), "tank", "conservative tank"]
+    "label",
+    [
+        pytest.param("dam break", marks=pytest.mark.long),
+        pytest.param("tank", marks=pytest.mark.long),
+        "conservative tank",
+    ],
 )
 def test_liquid_gradients_match_central_differences(label):
     """Gravity, viscosity and sound speed of the liquid, through positions and pressure: AD

@@ -18,8 +18,12 @@ from mpsas_jax.validation import (
 
 def _column(surface, state_relaxation=True, c=30.0):
     """The default tank (20 rows, 0.2 m) as a column at rest and at p = 0 when gravity starts,
-    at sound speed ``c`` and a time step of ``0.25 l0/c``, to ``0.9 H/c``."""
-    scene = m.scenes.hydrostatic(surface=surface, conservative_projection=False, damping=0.0)
+    at sound speed ``c`` and a time step of ``0.25 l0/c``, to ``0.9 H/c``: with MPS's gradient
+    and no damping, on the ``surface`` given, or the scene's default set-up (``"default"``)."""
+    if surface == "default":
+        scene = m.scenes.hydrostatic()
+    else:
+        scene = m.scenes.hydrostatic(surface=surface, conservative_projection=False, damping=0.0)
     effects = tuple(
         dataclasses.replace(e, state_relaxation=state_relaxation) if isinstance(e, fx.Liquid) else e
         for e in scene.config.effects
@@ -49,17 +53,22 @@ def test_compression_response_is_the_lattice_number_density_answer():
 @pytest.mark.parametrize(
     # the extrapolated surface's front under -m long (the default run keeps to about 10 minutes)
     "surface",
-    ["flagged", pytest.param("extrapolated", marks=pytest.mark.long)],
+    [
+        "flagged",
+        pytest.param("extrapolated", marks=pytest.mark.long),
+        "default",
+    ],
 )
 def test_compression_front_runs_at_the_sound_speed(surface):
     """Gravity starts on a column at rest: the front that runs up from the floor moves at c
-    (c = 30 m/s). Measured: 1.0047 c (flagged surface, relaxation 0.05) and 0.9934 c
-    (extrapolated, 0.01); with the density error added on top of the carried pressure instead
+    (c = 30 m/s). Measured: 1.0047 c (flagged surface, relaxation 0.05), 0.9934 c
+    (extrapolated, 0.01) and 0.9965 c (the default set-up: extrapolated, conservative
+    projection, damping); with the density error added on top of the carried pressure instead
     of relaxing it toward the equation of state, 1.25 c (flagged). Held to 1.5x the measured
     error of each."""
     speed = _column(surface)
     print(f"{surface}: front speed {speed:.4f} c")
-    bound = {"flagged": 0.007, "extrapolated": 0.01}[surface]
+    bound = {"flagged": 0.007, "extrapolated": 0.01, "default": 0.0053}[surface]
     assert abs(speed - 1.0) <= bound
 
 

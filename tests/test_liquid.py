@@ -5,7 +5,8 @@
   ``rho g (H - y_b)`` at its own height, its scatter, the largest speed, no interior particle
   on the free surface, every CG solve converged;
 * dam break, the default scene (920 fluid particles) against Martin & Moyce (1952): the front
-  (the largest-x measure) on average over the points before the far wall;
+  (the largest-x measure) on average over the points before the far wall, the pressure noise
+  at T = 1 and the isolated particles at T = 6;
 * long runs (``long``): the dam break through the impact and the sloshing to ``T = 10`` (in a
   tank with 8 a walls), nothing NaN and no particle through a wall; the tank for 10 s, every
   step, held to the still-water aims (speeds, bottom pressure, scatter, volume).
@@ -19,8 +20,10 @@ from mpsas_jax.validation import (
     bottom_pressure,
     dam_break_front_errors,
     hydrostatic_bottom_pressure,
+    isolated_fraction,
     kinetic_energy,
     mean_number_density,
+    pressure_noise,
     surface_flags,
 )
 
@@ -134,14 +137,24 @@ def test_hydrostatic_tank_stays_still_for_ten_seconds():
 
 
 def test_dam_break_front_follows_martin_moyce():
+    """The default dam break (resolution 20) to ``T = 6``, frames 0.1 T apart: the front against
+    Martin & Moyce before the far wall, the pressure noise at ``T = 1`` and the particles
+    without a fluid neighbour at ``T = 6`` (the liquid's aims: 0.045 rho g a and 0.5%)."""
     scene = m.scenes.dam_break()
     a = scene.reference.a
-    t_end = 3.2 / np.sqrt(2 * scene.reference.g / a)  # past the last point before the far wall
-    r = m.simulate(scene, t_end, save_every=t_end / 32)
-    fe = dam_break_front_errors(r.frames, scene)
+    tau = 1.0 / np.sqrt(2 * scene.reference.g / a)
+    r = m.simulate(scene, 6.0 * tau, save_every=0.1 * tau)
+    T = np.array([f.time for f in r.frames]) / tau
+    before = [f for f, Tk in zip(r.frames, T) if Tk <= 3.2 + 1e-9]  # the last point before the wall
+    fe = dam_break_front_errors(before, scene)
+    rho_g_a = float(scene.params.rest_density) * scene.reference.g * a
+    noise = pressure_noise(r.frames[int(np.argmin(np.abs(T - 1.0)))], scene) / rho_g_a
+    isolated = isolated_fraction(r.frames[-1], scene)
     print(
         f"\ndam break: front deviation {fe['front_deviation']:.4f} (connected "
-        f"{fe['front_deviation_connected']:.4f}) over {len(fe['points'])} points"
+        f"{fe['front_deviation_connected']:.4f}) over {len(fe['points'])} points; pressure "
+        f"noise at T = 1 {noise:.4f} rho g a; isolated at T = 6 {isolated:.4f} "
+        f"({round(isolated * scene.num_fluid)} of {scene.num_fluid})"
     )
     assert len(fe["points"]) >= 8
     # measured 0.0596 (connected water 0.0574), the front ahead of the experiment; the bound is
@@ -149,6 +162,10 @@ def test_dam_break_front_follows_martin_moyce():
     # figure carries single-particle noise). Plain MPS (PLAIN_LIQUID) gives 0.1009 here: the
     # pair damping's viscosity slows the surge, and it falls with l0 (docs/limitations.md)
     assert fe["front_deviation"] <= 0.08
+    # measured 0.0278 rho g a (plain MPS 0.106) and 2 of 920 isolated (plain 23); bounds 1.5x
+    # the noise and one particle more than measured
+    assert noise <= 0.042
+    assert isolated <= 3.5 / scene.num_fluid
     assert r.stats["cg_residual_max"] <= scene.config.cg_check * scene.config.tolerance(np.float64)
 
 
