@@ -10,7 +10,8 @@ Each case runs in its own process, so that its peak resident memory can be set b
 * ``dam_break``: ``dam_break(dim=3, resolution=10, periodic_span=True)`` (the column spans the
   tank) and the 2D ``dam_break(resolution=10)``, both plain MPS, to ``T = 2.8``: each front's deviation from
   Martin & Moyce (``validation.front_deviation``) and the largest ``|Z_3D - Z_2D| / Z_2D``;
-* ``dam_break_fine``: the same at resolution 14;
+* ``dam_break_fine``: the same at resolution 14; ``dam_break_default``: the same at resolution
+  10 with the scenes' default set-up;
 * ``tank_long``: the damped quiet tank (``surface="extrapolated", corrected_projection=True,
   damping=0.05``) at resolution 12 for 20 s, walled and with a periodic span, sampled at every
   step (``still_water.tank``: the largest speed after the first second, the bottom-row pressure's
@@ -28,7 +29,8 @@ mid-span slices and the fluid in perspective). About 13 minutes on a 2-core CPU
 with another run (30 walled, 12 with a periodic span)::
 
     python experiments/three_d.py [--plot-only]
-        [--case tank|tank_long|tank_long_conservative|dam_break|dam_break_fine|sod]
+        [--case tank|tank_long|tank_long_conservative|dam_break|dam_break_fine|
+                dam_break_default|sod]
 
 ``--case`` reruns one case and merges it into the JSON.
 """
@@ -68,7 +70,15 @@ sys.path.insert(0, str(HERE))
 from blasts import machine  # noqa: E402  (the same record of the machine)
 
 OUT = HERE / "three_d.json"
-CASES = ("tank", "tank_long", "tank_long_conservative", "dam_break", "dam_break_fine", "sod")
+CASES = (
+    "tank",
+    "tank_long",
+    "tank_long_conservative",
+    "dam_break",
+    "dam_break_fine",
+    "dam_break_default",
+    "sod",
+)
 U_STAR = 0.92745
 
 
@@ -166,17 +176,12 @@ def long_plot(*records):
     plt.close(fig)
 
 
-def dam_break(resolution=10, pictures=True) -> dict:
+def dam_break(resolution=10, pictures=True, options=m.scenes.PLAIN_LIQUID) -> dict:
     t_end = 2.8 / np.sqrt(2 * 9.81 / 0.146)
     out = {}
     for dim, scene in (
-        (
-            3,
-            m.scenes.dam_break(
-                dim=3, resolution=resolution, periodic_span=True, **m.scenes.PLAIN_LIQUID
-            ),
-        ),
-        (2, m.scenes.dam_break(resolution=resolution, **m.scenes.PLAIN_LIQUID)),
+        (3, m.scenes.dam_break(dim=3, resolution=resolution, periodic_span=True, **options)),
+        (2, m.scenes.dam_break(resolution=resolution, **options)),
     ):
         r, wall, cost = timed(scene, t_end, save_every=t_end / 56)
         fe = dam_break_front_errors(r.frames, scene)
@@ -208,6 +213,12 @@ def dam_break(resolution=10, pictures=True) -> dict:
 def dam_break_fine() -> dict:
     """:func:`dam_break` at resolution 14 (about 25,000 particles in 3D)."""
     return dam_break(14, pictures=False)
+
+
+def dam_break_default() -> dict:
+    """:func:`dam_break` at resolution 10 with the scenes' default set-up (the extrapolated
+    surface, the conservative projection, the pair damping) instead of plain MPS."""
+    return dam_break(10, pictures=False, options={})
 
 
 def sod() -> dict:
