@@ -11,10 +11,10 @@ its own. The sweep is one factor at a time around the defaults (resolution at 5 
 Sod and 4 for the dam break, the CFL number at 3, the CG tolerance at 3, the preconditioner (Jacobi or multigrid at 30 and 40), the artificial
 viscosity at the defaults (tuned by ``tune_artificial_viscosity.py``) and at the untuned
 constants they started from (Monaghan's alpha = 1, beta = 2, switch 0.1, 0.2:
-``av="monaghan"``), and float32), plus Sod with the Wendland weight (``kernel="wendland"``,
-50-400), with it and no artificial conductivity (100-400) and with it and the initial jump
-smoothed over one spacing (``smoothing=1``, 100-400), and a few cheap combinations, so that
-the Pareto front of error against time is populated.
+``av="monaghan"``), and float32), plus Sod at 800, Sod with the MPS scheme (``scheme="mps"``:
+the MPS weight from a sharp start with conductivity, 50-400) and from a start blended over
+two spacings (``smoothing=2``, 100-400), and a few cheap combinations, so that the Pareto
+front of error against time is populated.
 
 Writes ``accuracy_vs_time.json`` and ``accuracy_vs_time.png`` (Pareto plot) next to itself.
 """
@@ -35,9 +35,9 @@ T_FRONT = 3.2  # dimensionless end time of the dam-break front comparison
 
 SOD = [
     *(dict(resolution=r) for r in (25, 50, 100, 200, 400)),
-    *(dict(resolution=r, kernel="wendland") for r in (50, 100, 200, 400)),
-    *(dict(resolution=r, kernel="wendland", conductivity=0.0) for r in (100, 200, 400)),
-    *(dict(resolution=r, kernel="wendland", smoothing=1.0) for r in (100, 200, 400)),
+    *(dict(resolution=r, scheme="mps") for r in (50, 100, 200, 400)),
+    *(dict(resolution=r, smoothing=2.0) for r in (100, 200, 400)),
+    dict(resolution=800),
     dict(resolution=100, cfl=0.1),
     dict(resolution=100, cfl=0.4),
     dict(resolution=100, cg_tol=1e-4),
@@ -74,11 +74,10 @@ def run_one(scene_name, spec):
 
     dtype = np.dtype(spec.get("dtype", "float64"))
     if scene_name == "sod":
-        scene = m.scenes.shock_tube(
-            resolution=spec["resolution"],
-            kernel=spec.get("kernel", "mps"),
-            smoothing=spec.get("smoothing", 0.0),
-        )
+        options = {k: spec[k] for k in ("smoothing",) if k in spec}
+        if spec.get("scheme") == "mps":
+            options.update(m.scenes.MPS_GAS)  # the MPS weight, sharp start, conductivity
+        scene = m.scenes.shock_tube(resolution=spec["resolution"], **options)
         t_end = 0.2
     else:
         scene = m.scenes.dam_break(resolution=spec["resolution"], **m.scenes.PLAIN_LIQUID)
@@ -95,8 +94,6 @@ def run_one(scene_name, spec):
     if spec.get("av") == "monaghan":
         # the untuned constants the defaults were tuned from (tune_artificial_viscosity.py)
         params = params.replace(av_alpha=1.0, av_beta=2.0, av_alpha_min=0.1, av_decay=0.2)
-    if "conductivity" in spec:
-        params = params.replace(av_conductivity=spec["conductivity"])
     save_every = None if scene_name == "sod" else t_end / 40
     res = m.simulate(scene, t_end, params=params, dtype=dtype, save_every=save_every)
     st = res.stats
@@ -132,9 +129,8 @@ def run_one(scene_name, spec):
 def label(spec):
     parts = [f"res {spec['resolution']}"]
     for k in (
-        "kernel",
+        "scheme",
         "smoothing",
-        "conductivity",
         "cfl",
         "cg_tol",
         "av",
@@ -174,14 +170,13 @@ def plot(data, path):
         "cg_tol": "^",
         "av": "D",
         "dtype": "v",
-        "kernel": "P",
-        "conductivity": "X",
+        "scheme": "P",
         "smoothing": "*",
     }
     for ax, name in zip(axes, ("sod", "dam_break"), strict=True):
         rows = [r for r in data["runs"][name] if "error" in r]
         for r in rows:
-            kinds = ("smoothing", "conductivity", "kernel", "cfl", "cg_tol", "av", "dtype")
+            kinds = ("smoothing", "scheme", "cfl", "cg_tol", "av", "dtype")
             kind = next((k for k in kinds if k in r["spec"]), None)
             ax.scatter(
                 r["wall_s"],
@@ -222,10 +217,12 @@ def plot(data, path):
         )
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=7)
-    dev = data["device"]
-    fig.suptitle(
-        f"{dev.get('cpu_model', dev['device_kind'])}, {dev['cpu_count']} cores", fontsize=9
-    )
+
+    def machine(name):  # the machine each scene's runs were made on (``--only`` records it)
+        dev = data.get("rerun", {}).get(name, data["device"])
+        return f"{dev.get('cpu_model', dev['device_kind'])}, {dev['cpu_count']} cores"
+
+    fig.suptitle("; ".join(f"{name}: {machine(name)}" for name in ("sod", "dam_break")), fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 

@@ -1,10 +1,10 @@
 """The gas's density counted through strong shocks (``IdealGas(count_above=20)``) against the
 continuity density, on every shock tube.
 
-Set-ups (``SETUPS``): the default scheme (MPS weight at 3.5 l0), the Wendland weight at 3.0 l0
+Set-ups (``SETUPS``): the MPS scheme (MPS weight at 3.5 l0), the Wendland weight at 3.0 l0
 with and without the count, and the Wendland weight from a start smoothed over two spacings
-with the count, with and without conductivity (without it, the set-up that meets Sod's
-convergence aims). For each:
+with the count, with and without conductivity, and over one and 1.5 spacings without it
+(over one: the default scheme). For each:
 Sod at 100 / 200 / 400 particles along the tube (L1 of rho, u and P, the fitted order over
 100-400, the transverse speed over u*, the contact's pressure error), Toro 1, 3, 4, 5 and
 Einfeldt 123 at 50 / 100 (Toro 3 also at 200), and LeBlanc at 50 / 100 (whether it finishes,
@@ -52,12 +52,18 @@ from gas_kernels import order_100_400, total_energy, transverse  # noqa: E402
 
 #: label: (kernel, radius, av_conductivity, smoothing in spacings, count_above)
 SETUPS = {
-    "MPS 3.5 l0 (default)": (MPSWeight(), 3.5, 1.0, 0.0, 0.0),
+    "MPS 3.5 l0": (MPSWeight(), 3.5, 1.0, 0.0, 0.0),
     "Wendland 3.0 l0": (WendlandWeight(), 3.0, 1.0, 0.0, 0.0),
     "Wendland 3.0 l0, counted": (WendlandWeight(), 3.0, 1.0, 0.0, 20.0),
     "Wendland 3.0 l0, smoothing 2, counted": (WendlandWeight(), 3.0, 1.0, 2.0, 20.0),
     "Wendland 3.0 l0, smoothing 2, no conductivity, counted": (
         WendlandWeight(), 3.0, 0.0, 2.0, 20.0,
+    ),
+    "Wendland 3.0 l0, smoothing 1, no conductivity, counted": (
+        WendlandWeight(), 3.0, 0.0, 1.0, 20.0,
+    ),
+    "Wendland 3.0 l0, smoothing 1.5, no conductivity, counted": (
+        WendlandWeight(), 3.0, 0.0, 1.5, 20.0,
     ),
 }  # fmt: skip
 TUBES = {
@@ -72,7 +78,8 @@ TUBES = {
 def scene_for(name, resolution, setup):
     kernel, radius, alpha_u, smoothing, count_above = setup
     prob = riemann.standard_problems()[name][0]
-    scene = m.scenes.shock_tube_for(prob, resolution, smoothing=smoothing)
+    options = dict(m.scenes.MPS_GAS, smoothing=smoothing)  # with the conductivity, to set
+    scene = m.scenes.shock_tube_for(prob, resolution, **options)
     effects = tuple(
         dataclasses.replace(e, kernel=kernel, radius=radius, count_above=count_above)
         if isinstance(e, fx.IdealGas)

@@ -1,7 +1,9 @@
 """The gas's own kernel: the MPS weight against the Wendland-equivalent weight on Sod's problem.
 
-For each kernel (``IdealGas(kernel=..., radius=...)``: the default ``MPSWeight`` at 3.5 l0, and
-``WendlandWeight`` at 3.0 and 3.5 l0), Sod's problem at 50/100/200/400 particles along the tube
+Every run starts from the MPS scheme's tube (``shock_tube(**MPS_GAS)``: a sharp start, the
+continuity density, conductivity) and changes the weight. For each kernel
+(``IdealGas(kernel=..., radius=...)``: ``MPSWeight`` at 3.5 l0, and ``WendlandWeight`` at 3.0
+and 3.5 l0), Sod's problem at 50/100/200/400 particles along the tube
 to t = 0.2: L1 errors of rho, u and P against the exact solution, the largest transverse speed
 at the end (over u* = 0.927), the fitted order of L1(rho) over 100-400, steps and wall time
 (compile included). Then the hard Riemann problems at 50 particles with the Wendland weight at
@@ -46,6 +48,7 @@ import mpsas_jax as m  # noqa: E402
 from mpsas_jax import effects as fx  # noqa: E402
 from mpsas_jax import riemann  # noqa: E402
 from mpsas_jax.kernel import MPSWeight, WendlandWeight  # noqa: E402
+from mpsas_jax.scenes import MPS_GAS  # noqa: E402  (the scheme these studies measure)
 from mpsas_jax.validation import (  # noqa: E402
     contact_pressure_error,
     preheating_extent,
@@ -57,7 +60,7 @@ sys.path.insert(0, str(HERE))
 from blasts import machine  # noqa: E402  (the same record of the machine)
 
 KERNELS = {
-    "MPS 3.5 l0 (default)": (MPSWeight(), 3.5),
+    "MPS 3.5 l0": (MPSWeight(), 3.5),
     "Wendland 3.0 l0": (WendlandWeight(), 3.0),
     "Wendland 3.5 l0": (WendlandWeight(), 3.5),
 }
@@ -92,7 +95,7 @@ def order_100_400(rows, key="l1_density"):
 
 
 def sod(kernel, radius, resolution):
-    scene = with_kernel(m.scenes.shock_tube(resolution=resolution), kernel, radius)
+    scene = with_kernel(m.scenes.shock_tube(resolution=resolution, **MPS_GAS), kernel, radius)
     t0 = time.perf_counter()
     r = m.simulate(scene, 0.2, progress=False)
     wall = time.perf_counter() - t0
@@ -110,7 +113,7 @@ def sod(kernel, radius, resolution):
 
 def hard(name, kernel, radius):
     prob = riemann.standard_problems()[name][0]
-    scene = with_kernel(m.scenes.shock_tube_for(prob, 50), kernel, radius)
+    scene = with_kernel(m.scenes.shock_tube_for(prob, 50, **MPS_GAS), kernel, radius)
     try:
         r = m.simulate(scene, prob.t_end, progress=False)
     except m.SimulationError as exc:
@@ -141,23 +144,23 @@ def contacts_and_preheating():
     out = dict(sod_contact={}, leblanc_preheating={})
     for label, (kernel, radius) in KERNELS.items():
         for n in (100, 200):
-            scene = with_kernel(m.scenes.shock_tube(resolution=n), kernel, radius)
+            scene = with_kernel(m.scenes.shock_tube(resolution=n, **MPS_GAS), kernel, radius)
             st = m.simulate(scene, 0.2, progress=False).state
             out["sod_contact"][f"{label}, {n}"] = contact_pressure_error(st, scene)
     prob = riemann.standard_problems()["leblanc"][0]
     for n in (50, 100):
-        scene = m.scenes.shock_tube_for(prob, n)
+        scene = m.scenes.shock_tube_for(prob, n, **MPS_GAS)
         st = m.simulate(scene, prob.t_end, progress=False).state
         extent = preheating_extent(st, scene)
         travel = riemann.wave_positions(prob, prob.t_end)["right_shock"] - prob.x0
-        out["leblanc_preheating"][f"MPS 3.5 l0 (default), {n}"] = dict(
+        out["leblanc_preheating"][f"MPS 3.5 l0, {n}"] = dict(
             extent=extent, over_travel=extent / travel
         )
     return out
 
 
 CONDUCTIVITY = {
-    "MPS 3.5 l0 (default)": (MPSWeight(), 3.5, 1.0),
+    "MPS 3.5 l0": (MPSWeight(), 3.5, 1.0),
     "Wendland 3.0 l0": (WendlandWeight(), 3.0, 1.0),
     "Wendland 3.0 l0, no conductivity": (WendlandWeight(), 3.0, 0.0),
 }
@@ -165,7 +168,7 @@ TUBES = ("toro1_modified_sod", "toro3_blast_left", "toro4_blast_right", "toro5_s
 
 
 SMOOTHED = {
-    "MPS 3.5 l0 (default), smoothing 1": (MPSWeight(), 3.5, 1.0, 1.0),
+    "MPS 3.5 l0, smoothing 1": (MPSWeight(), 3.5, 1.0, 1.0),
     "Wendland 3.0 l0, smoothing 1": (WendlandWeight(), 3.0, 1.0, 1.0),
     "Wendland 3.0 l0, smoothing 2": (WendlandWeight(), 3.0, 1.0, 2.0),
     "Wendland 3.0 l0, smoothing 1, no conductivity": (WendlandWeight(), 3.0, 0.0, 1.0),
@@ -177,7 +180,7 @@ SMOOTHED = {
 def tube_errors(name, resolution, kernel, radius, conductivity, smoothing=0.0):
     """L1 errors (and for Sod the transverse speed and the contact's pressure error)."""
     prob = riemann.standard_problems()[name][0]
-    scene = m.scenes.shock_tube_for(prob, resolution, smoothing=smoothing)
+    scene = m.scenes.shock_tube_for(prob, resolution, **(MPS_GAS | dict(smoothing=smoothing)))
     scene = with_kernel(scene, kernel, radius)
     scene = scene.replace(params=scene.params.replace(av_conductivity=conductivity))
     st = m.simulate(scene, prob.t_end, progress=False).state

@@ -10,8 +10,9 @@ Produces every shock-tube figure quoted in docs/validation.md and docs/limitatio
   and pressure, energy drift, worst CG residual, shock position error (or the error raised);
 * the standing acoustic wave of ``tests/test_acoustics.py``: measured c / exact c (and the
   largest transverse velocity) for the conservative pressure force on the hexagonal lattice
-  (the shock tube's) and the square one, at 64 and 128 particles per wavelength, at kernel
-  radius 4.0 l0 (square), and for the difference form (square).
+  (the shock tube's) and the square one, at 64 and 128 particles per wavelength, with the
+  tube's Wendland weight (hexagonal) and the MPS weight, at kernel radius 4.0 l0 (square),
+  and for the difference form (square).
 
 Writes ``experiments/shock_tubes.json``, ``shock_tubes.png`` (convergence and the hard cases)
 and ``shock_tubes_sod.png`` (Sod at 100 particles against the exact solution). Runs in about
@@ -45,6 +46,7 @@ import numpy as np  # noqa: E402
 import mpsas_jax as m  # noqa: E402
 from mpsas_jax import effects as fx  # noqa: E402
 from mpsas_jax import plot, riemann  # noqa: E402
+from mpsas_jax.kernel import WendlandWeight  # noqa: E402
 from mpsas_jax.validation import shock_tube_errors  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
@@ -165,11 +167,17 @@ def hard_cases(names, resolution=50):
     return out
 
 
+#: the default tube's gas: the Wendland weight at 3.0 l0, counted through strong shocks
+WENDLAND_GAS = fx.IdealGas(kernel=WendlandWeight(), radius=3.0, count_above=20.0)
+
+
 def acoustic_speeds():
     from test_acoustics import measured_speed, standing_wave
 
     out = {}
     for label, gas, hexagonal, nx in [
+        ("wendland_re3.0_hex", WENDLAND_GAS, True, 64),
+        ("wendland_re3.0_hex_nx128", WENDLAND_GAS, True, 128),
         ("conservative_re3.5_hex", fx.IdealGas(), True, 64),
         ("conservative_re3.5_hex_nx128", fx.IdealGas(), True, 128),
         ("conservative_re3.5_square", fx.IdealGas(), False, 64),

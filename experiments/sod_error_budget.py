@@ -1,8 +1,9 @@
 """Where Sod's error sits, and what the artificial viscosity can move of it.
 
-* ``budget``: Sod (default scene, t = 0.2) at 100, 200 and 400 particles along the tube. The
-  fluid's L1(rho) split by region of the exact solution (undisturbed left, rarefaction, left
-  plateau, right plateau between contact and shock, undisturbed right): each region's share of
+* ``budget``: Sod with the MPS scheme (``shock_tube(**MPS_GAS)``, t = 0.2) at 100, 200 and
+  400 particles along the tube. The fluid's L1(rho) split by region of the exact solution
+  (undisturbed left, rarefaction, left plateau, right plateau between contact and shock,
+  undisturbed right): each region's share of
   L1 and its mean error, the right plateau's signed density and pressure error, the L1 of the
   density averaged over the strip's rows (1 spacing bins along the tube), and the largest
   pressure error within 3 l0 of the contact over p*.
@@ -35,6 +36,7 @@ import numpy as np  # noqa: E402
 
 import mpsas_jax as m  # noqa: E402
 from mpsas_jax.riemann import sample, wave_positions  # noqa: E402
+from mpsas_jax.scenes import MPS_GAS  # noqa: E402  (the scheme these studies measure)
 
 HERE = Path(__file__).resolve().parent
 P_STAR = 0.30313  # Toro (2009), table 4.2, test 1
@@ -59,7 +61,7 @@ def _fluid(scene, state):
 
 
 def budget(res):
-    scene = m.scenes.shock_tube(resolution=res)
+    scene = m.scenes.shock_tube(resolution=res, **MPS_GAS)
     t = scene.t_end
     st = m.simulate(scene, t, progress=False).state
     x, rho, p = _fluid(scene, st)
@@ -115,7 +117,7 @@ def dissipation(res=200):
     ]
     rows = []
     for label, switch, a_max in variants:
-        scene = _with_switch(m.scenes.shock_tube(resolution=res), switch)
+        scene = _with_switch(m.scenes.shock_tube(resolution=res, **MPS_GAS), switch)
         st = m.simulate(scene, params=scene.params.replace(av_alpha=a_max), progress=False).state
         x, rho, _ = _fluid(scene, st)
         l1 = float(np.mean(np.abs(rho - sample(scene.reference, x, scene.t_end)[0])))

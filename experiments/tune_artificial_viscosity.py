@@ -9,8 +9,10 @@ switch's floor ``alpha_min`` and decay rate, and Price's conductivity ``alpha_u`
 (``av_conductivity``), optimised in log space (they stay positive). The start is the published,
 untuned set: Monaghan (1992) ``alpha = 1, beta = 2``, Morris & Monaghan (1997) ``alpha_min =
 0.1``, decay 0.2, Price (2008) ``alpha_u = 1``. ``--switch`` picks the switch the whole study
-uses (Morris & Monaghan, the package default, or Cullen & Dehnen 2010) and ``--kernel`` the
-gas's weight.
+uses (Morris & Monaghan, the package default, or Cullen & Dehnen 2010), ``--kernel`` the
+gas's weight (``mps``: the MPS scheme, from a sharp start and without the count) and
+``--conductivity`` adds Price's conductivity (the default tube has none, so its study tunes
+the four viscosity constants).
 
 Tuning runs at ``--tune-resolution`` particles along the tube with adaptive steps, whose
 gradient is the derivative of the run (the step size is differentiated too); ``--fixed-steps``
@@ -23,7 +25,7 @@ Writes ``experiments/tune_artificial_viscosity[_TAG].json`` and ``.png`` (loss c
 paths, the held-out blast's profile). About 15 minutes on a 2-core CPU (float64)::
 
     python experiments/tune_artificial_viscosity.py [--iterations 15] [--tune-resolution 100]
-        [--switch cullen-dehnen] [--kernel wendland] [--tag cd]
+        [--switch cullen-dehnen] [--kernel mps] [--conductivity] [--tag cd]
 """
 
 from __future__ import annotations
@@ -57,6 +59,8 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from blasts import machine  # noqa: E402  (the same record of the machine)
 
+#: every dissipation constant a gas scheme may have; a study tunes those its scene carries (the
+#: default tube has no conductivity: ``--conductivity`` adds it)
 TUNED = ("av_alpha", "av_beta", "av_alpha_min", "av_decay", "av_conductivity")
 # The published, untuned constants: Monaghan (1992), Morris & Monaghan (1997), Price (2008).
 START = {
@@ -71,9 +75,17 @@ HELD_OUT = ("toro1_modified_sod", "toro3_blast_left")
 CHECK_RESOLUTIONS = (100, 200)
 
 
-def scene_for(name, resolution, switch, kernel):
-    """The standard shock tube with the study's switch."""
-    scene = m.scenes.shock_tube_for(name, resolution, kernel=kernel)
+def tuned_names(params):
+    return tuple(k for k in TUNED if k in params.names())
+
+
+def scene_for(name, resolution, switch, kernel, conductivity=False):
+    """The standard shock tube with the study's switch (and weight, if named)."""
+    options = {} if kernel is None else dict(kernel=kernel)
+    if kernel == "mps":  # the MPS scheme: its weight from a sharp start, no count
+        options = dict(m.scenes.MPS_GAS)
+    options["conductivity"] = conductivity
+    scene = m.scenes.shock_tube_for(name, resolution, **options)
     effects = tuple(
         dataclasses.replace(e, switch=SWITCHES[switch])
         if isinstance(e, fx.ArtificialViscosity)
@@ -101,13 +113,13 @@ def l1_loss(scene):
 
 
 def with_theta(params, theta):
-    return params.replace(**{k: jnp.exp(theta[k]) for k in TUNED})
+    return params.replace(**{k: jnp.exp(v) for k, v in theta.items()})
 
 
 def tune(scene, p0, iterations, learning_rate):
     """Adam on the log-parameters; returns ``(best loss, best params, history)``."""
     value_and_grad = jax.value_and_grad(lambda th: l1_loss(scene)(with_theta(p0, th)))
-    theta = {k: jnp.log(jnp.asarray(getattr(p0, k))) for k in TUNED}
+    theta = {k: jnp.log(jnp.asarray(getattr(p0, k))) for k in tuned_names(p0)}
     opt = optax.adam(learning_rate)
     state = opt.init(theta)
     history, best = [], (np.inf, theta)
@@ -115,8 +127,8 @@ def tune(scene, p0, iterations, learning_rate):
         t0 = time.perf_counter()
         val, g = value_and_grad(theta)
         seconds = time.perf_counter() - t0
-        vals = {k: float(jnp.exp(theta[k])) for k in TUNED}
-        grads = {k: float(g[k]) for k in TUNED}
+        vals = {k: float(jnp.exp(v)) for k, v in theta.items()}
+        grads = {k: float(g[k]) for k in theta}
         history.append(
             dict(iteration=it, loss=float(val), params=vals, grad=grads, seconds=seconds)
         )
@@ -132,14 +144,14 @@ def tune(scene, p0, iterations, learning_rate):
     return best[0], with_theta(p0, best[1]).astype(np.float64), history
 
 
-def check(switch, kernel, p0, tuned):
+def check(switch, kernel, conductivity, p0, tuned):
     """Host runs before and after at each check resolution: L1 errors and the gain."""
     checks, runs = {}, {}
     for name in ("sod",) + HELD_OUT:
         for n in CHECK_RESOLUTIONS:
             row = {}
             for label, params in (("before", p0), ("after", tuned)):
-                sc = scene_for(name, n, switch, kernel)
+                sc = scene_for(name, n, switch, kernel, conductivity)
                 r = m.simulate(sc, sc.t_end, params=params, progress=False)
                 e = shock_tube_errors(r.state, sc)
                 row[label] = {k: e[k] for k in ("l1_density", "l1_velocity", "l1_pressure")}
@@ -157,7 +169,7 @@ def plot(out, runs, stem):
     ax[0].set_xlabel("Adam iteration")
     ax[0].set_ylabel(f"L1(rho), Sod, {out['tune_resolution']} particles")
     ax[0].set_title(f"tuning loss ({out['switch']}, {out['kernel']} weight)")
-    for k in TUNED:
+    for k in history[0]["params"]:
         ax[1].plot([h["params"][k] for h in history], "o-", label=k)
     ax[1].set_yscale("log")
     ax[1].set_xlabel("Adam iteration")
@@ -193,7 +205,8 @@ def main():
     ap.add_argument("--tune-resolution", type=int, default=100)
     ap.add_argument("--learning-rate", type=float, default=0.15)
     ap.add_argument("--switch", choices=sorted(SWITCHES), default="morris-monaghan")
-    ap.add_argument("--kernel", choices=sorted(GAS_KERNELS), default="mps")
+    ap.add_argument("--kernel", choices=sorted(GAS_KERNELS), default=None)
+    ap.add_argument("--conductivity", action="store_true", help="add Price's conductivity")
     ap.add_argument("--tag", default="", help="suffix of the output file names")
     ap.add_argument(
         "--fixed-steps",
@@ -203,26 +216,27 @@ def main():
     )
     args = ap.parse_args()
     stem = "tune_artificial_viscosity" + (f"_{args.tag}" if args.tag else "")
-    sc = scene_for("sod", args.tune_resolution, args.switch, args.kernel)
+    sc = scene_for("sod", args.tune_resolution, args.switch, args.kernel, args.conductivity)
     adaptive_steps = m.simulate(sc, sc.t_end, progress=False).stats["steps"]
     if args.fixed_steps:
         dt = sc.t_end / adaptive_steps
         sc = sc.replace(config=sc.config.replace(fixed_dt=True, dt_max=dt, force_cfl=0.0))
-    p0 = sc.params.replace(**START).astype(np.float64)
+    p0 = sc.params.replace(**{k: START[k] for k in tuned_names(sc.params)}).astype(np.float64)
     best_loss, tuned, history = tune(sc, p0, args.iterations, args.learning_rate)
-    checks, runs = check(args.switch, args.kernel, p0, tuned)
+    checks, runs = check(args.switch, args.kernel, args.conductivity, p0, tuned)
     out = dict(
         machine=machine(),
         switch=args.switch,
-        kernel=args.kernel,
+        kernel=sc.options["kernel"],
+        conductivity=args.conductivity,
         tune_problem="sod",
         tune_resolution=args.tune_resolution,
         tune_steps=f"fixed, {adaptive_steps} steps" if args.fixed_steps else "adaptive",
         held_out=list(HELD_OUT),
         check_resolutions=list(CHECK_RESOLUTIONS),
         optimizer=f"optax.adam({args.learning_rate})",
-        start=dict(START),
-        tuned={k: float(np.asarray(getattr(tuned, k))) for k in TUNED},
+        start={k: START[k] for k in tuned_names(p0)},
+        tuned={k: float(np.asarray(getattr(tuned, k))) for k in tuned_names(p0)},
         best_tuning_loss=best_loss,
         history=history,
         checks=checks,

@@ -24,6 +24,7 @@ from .state import FLUID, WALL
 __all__ = [
     "martin_moyce",
     "shock_tube_errors",
+    "blend_shift",
     "contact_pressure_error",
     "preheating_extent",
     "dam_break_front",
@@ -78,7 +79,7 @@ def shock_tube_errors(state, scene, t=None) -> dict:
         if left_side.any() and (~left_side).any():
             xc = 0.5 * (np.max(x[left_side]) + np.min(x[~left_side]))
             out["contact_measured"] = float(xc)
-            out["contact_error"] = float(xc - waves["contact"])
+            out["contact_error"] = float(xc - waves["contact"] - blend_shift(scene, t))
     if "right_shock" in waves and "contact" in waves:
         # overshoot behind the right shock: max rho between contact and shock over rho*_R
         rho_star_r = float(sample(prob, np.array([waves["right_shock"] - 1e-9]), t)[0][0])
@@ -107,6 +108,29 @@ def shock_tube_errors(state, scene, t=None) -> dict:
                     out[f"{side}_measured"] = float(x_meas)
                     out[f"{side}_error"] = float(x_meas - xs)
     return out
+
+
+def blend_shift(scene, t=None) -> float:
+    """Where a start blended over ``s`` spacings puts the contact, relative to the exact one.
+
+    The blend ``rho_L + (rho_R - rho_L)(1 + tanh((x - x0)/(s dx)))/2`` takes
+    ``D = (rho_L - rho_R) s dx ln2 / 2`` of mass per unit height from the gas left of ``x0``
+    (``int_{-inf}^0 (1 + tanh(x/w))/2 dx = w ln2/2``), so the particles that start left of
+    ``x0`` end ``D / rho*_L`` short of the exact contact, ``rho*_L`` the density just left of
+    it. 0 for a sharp start."""
+    prob = scene.reference
+    s = float(scene.options.get("smoothing", 0.0))
+    if s == 0.0:
+        return 0.0
+    t = float(np.asarray(scene.state.time)) if t is None else float(t)
+    n, length = scene.options["resolution"], prob.x_range[1] - prob.x_range[0]
+    if scene.options.get("dim", 2) == 3:  # the duct's planes, nearest neighbours sqrt(2) h
+        dx = np.sqrt(2.0) * length / max(int(round(np.sqrt(2.0) * n)), 2)
+    else:
+        dx = length / n
+    xc = wave_positions(prob, max(t, 1e-12))["contact"]
+    rho_star_l = float(sample(prob, np.array([xc - 1e-9]), max(t, 1e-12))[0][0])
+    return -(prob.left[0] - prob.right[0]) * s * dx * np.log(2.0) / (2.0 * rho_star_l)
 
 
 def _tube_mask(state, scene):

@@ -6,6 +6,7 @@ import pytest
 import mpsas_jax as m
 from mpsas_jax import effects as fx
 from mpsas_jax.scenes import Scene, make_state, strip_lattice
+from mpsas_jax.scenes.gas import gas_material
 
 
 def standing_wave(material, nx=64, ny=12, amp=1e-3, cfl=0.25, hexagonal=True):
@@ -65,16 +66,20 @@ def test_sound_speed_difference_form():
     assert c == pytest.approx(1.0, rel=0.02)
 
 
-@pytest.mark.parametrize("nx", [64, 128])
-def test_sound_speed_default_scheme(nx):
-    """The default scheme (conservative pressure force) on the shock tube's hexagonal lattice
-    carries sound at c = sqrt(gamma P/rho) to 2%, at 64 and 128 particles per wavelength
-    (measured 1.015 and 1.017), and the lattice stays put (no transverse motion)."""
-    sc = standing_wave(fx.IdealGas(), nx=nx)
+@pytest.mark.parametrize(
+    "kernel, nx, rel", [("wendland", 64, 0.008), ("wendland", 128, 0.008), ("mps", 64, 0.02)]
+)
+def test_sound_speed_default_scheme(kernel, nx, rel):
+    """The shock tube's gas (conservative pressure force; the Wendland weight at 3.0 l0 by
+    default, the MPS weight at 3.5 l0 as the option) on its hexagonal lattice carries sound at
+    c = sqrt(gamma P/rho), at 64 and 128 particles per wavelength. Measured: 0.9948 and 0.9962
+    with the Wendland weight (held to 0.8%, 1.5x), 1.015 with the MPS weight (held to 2%);
+    the lattice stays put (no transverse motion)."""
+    sc = standing_wave(gas_material(kernel, 20.0 if kernel == "wendland" else 0.0), nx=nx)
     c, zc = measured_speed(sc)
-    print(f"nx = {nx}: c = {c:.4f}, max |v_y| = {measured_speed.transverse:.2e}")
+    print(f"{kernel}, nx = {nx}: c = {c:.4f}, max |v_y| = {measured_speed.transverse:.2e}")
     assert len(zc) >= 2
-    assert c == pytest.approx(1.0, rel=0.02)
+    assert c == pytest.approx(1.0, rel=rel)
     assert measured_speed.transverse < 1e-3 * 1e-3  # a thousandth of the wave's amplitude
 
 

@@ -29,7 +29,7 @@ def _context(gas, velocity, dt, jump=True):
     """The step context of Toro 3's tube at 20 particles (its pressure jump, or a uniform
     pressure) with ``u^{n+1} = velocity(x)``."""
     prob = riemann.standard_problems()["toro3_blast_left"][0]
-    scene = m.scenes.shock_tube_for(prob, 20)
+    scene = m.scenes.shock_tube_for(prob, 20, smoothing=0.0)  # the jump within one spacing
     effects = tuple(gas if isinstance(e, fx.IdealGas) else e for e in scene.config.effects)
     config = scene.config.replace(effects=effects)
     state = scene.state
@@ -151,7 +151,10 @@ def test_count_options_are_checked():
     scene = m.scenes.shock_tube(resolution=20, kernel="wendland", count_above=20)
     assert scene.config.material.count_above == 20.0
     assert scene.options["count_above"] == 20.0  # so that --set count_above=20 reaches it
-    assert m.scenes.shock_tube(resolution=20).config.material.count_above == 0.0
+    assert m.scenes.shock_tube(resolution=20).config.material.count_above == 20.0  # default
+    # the count hurts the MPS weight's blast waves: off with it unless asked for
+    assert m.scenes.shock_tube(resolution=20, kernel="mps").config.material.count_above == 0.0
+    assert m.scenes.shock_tube(resolution=20, count_above=0).config.material.count_above == 0.0
     with pytest.raises(ValueError, match="count_above"):
         m.scenes.shock_tube(resolution=20, count_above=0.5)
 
@@ -159,18 +162,21 @@ def test_count_options_are_checked():
 @pytest.mark.long
 def test_toro3_and_toro4_errors_fall_with_the_counted_density():
     """With the Wendland weight, Toro 3's and Toro 4's L1(rho) do not fall from 50 to 100
-    particles with the continuity density (0.388 -> 0.459 and 0.401 -> 0.402,
-    ``experiments/gas_kernels.json``); counted through their strong shocks they do. Measured
-    at 50 / 100: Toro 3 0.610 / 0.355, Toro 4 0.584 / 0.354; the 100-particle errors held 10%
-    above, and each must fall by at least a quarter (measured 42% and 39%)."""
+    particles with the continuity density (0.388 -> 0.459 and 0.401 -> 0.402 from a sharp
+    start, ``experiments/gas_kernels.json``); counted through their strong shocks, as the
+    default tube does, they do. Measured with the default scheme at 50 / 100: Toro 3
+    0.357 / 0.197, Toro 4 0.382 / 0.197 (the MPS weight with conductivity: 0.437 / 0.335 and
+    0.440 / 0.300); the 100-particle errors held 10% above, and each must fall by at least a
+    third (measured 45% and 48%)."""
     out = {}
     for name in ("toro3_blast_left", "toro4_blast_right"):
         for n in (50, 100):
-            sc = m.scenes.shock_tube_for(name, n, kernel="wendland", count_above=20.0)
+            sc = m.scenes.shock_tube_for(name, n)
+            assert sc.config.material.count_above == 20.0
             st = m.simulate(sc, sc.t_end).state
             out[name, n] = shock_tube_errors(st, sc)["l1_density"]
     print("counted, L1(rho):", out)
-    assert out["toro3_blast_left", 100] <= 0.39
-    assert out["toro4_blast_right", 100] <= 0.39
+    assert out["toro3_blast_left", 100] <= 0.217
+    assert out["toro4_blast_right", 100] <= 0.217
     for name in ("toro3_blast_left", "toro4_blast_right"):
-        assert out[name, 100] <= 0.75 * out[name, 50]
+        assert out[name, 100] <= (2 / 3) * out[name, 50]

@@ -21,19 +21,21 @@ def sod():
 
 def test_sod_accuracy(sod):
     """Default Sod at t = 0.2, positions straight from ``result.state`` into the exact
-    solution. Measured (float64): L1(rho) 0.01122, L1(u) 0.02841, L1(P) 0.01462, shock 0.00646
-    right of the exact position (0.69 spacings), contact 1.9e-4 left of it, overshoot behind
-    the shock 3.85%. Each bound sits about 10% above its measured value (the contact's, a
-    difference of two particle positions, 60%), so a 20% slip fails."""
+    solution. Measured (float64): L1(rho) 0.007225, L1(u) 0.02222, L1(P) 0.009573, the shock
+    0.00312 left of the exact position (0.31 spacings), the contact 2.0e-5 from where the
+    blended start puts it (``validation.blend_shift``: 0.0071 left of the exact contact), and
+    an overshoot behind the shock of 6.3%. Each bound sits about 10% above its measured value
+    (the contact's, a difference of two particle positions, at 0.03 spacings), so a 20% slip
+    fails."""
     scene, result = sod
     err = shock_tube_errors(result.state, scene)
     print({k: v for k, v in err.items() if k != "exact_waves"})
-    assert err["l1_density"] <= 0.0124
-    assert err["l1_velocity"] <= 0.031
-    assert err["l1_pressure"] <= 0.0161
-    assert abs(err["right_shock_measured"] - 0.8504) <= 0.0075
+    assert err["l1_density"] <= 0.0080
+    assert err["l1_velocity"] <= 0.0245
+    assert err["l1_pressure"] <= 0.0106
+    assert abs(err["right_shock_measured"] - 0.85043) <= 0.0035
     assert abs(err["contact_error"]) <= 3e-4
-    assert err["overshoot"] <= 0.045
+    assert err["overshoot"] <= 0.070
     assert result.stats["cg_residual_max"] < 10 * scene.config.tolerance(np.float64)
 
 
@@ -43,15 +45,13 @@ def test_sod_conserves_mass_and_energy(sod):
     assert np.array_equal(np.asarray(result.state.mass), np.asarray(scene.state.mass))
     e0, e1 = total_energy(scene.state), total_energy(result.state)
     print(f"Sod energy change {e1 / e0 - 1:+.2e}")
-    # measured 7e-6 (the energy floor and the answering end blocks are the only leaks)
-    assert abs(e1 / e0 - 1) < 1e-5
+    # measured 2.6e-7 (the energy floor and the answering end blocks are the only leaks)
+    assert abs(e1 / e0 - 1) < 4e-7
 
 
 def test_sod_l1_density_converges_up_to_the_default_resolution(sod):
     """L1(rho) falls from 25 to 50 to 100 particles along the tube, with a fitted log-log order
-    of at least 0.6 (measured 0.0289/0.0172/0.0112, order 0.68). Above the default resolution
-    the error stalls (0.0103 at 200, experiments/shock_tubes.json): the compressed and expanded
-    gas leaves the 1D lattice (docs/limitations.md), an open defect this test does not cover."""
+    of at least 0.75 (measured 0.02327 / 0.01325 / 0.007225, order 0.84)."""
     scene100, result100 = sod
     l1 = {}
     for res in (25, 50):
@@ -62,61 +62,85 @@ def test_sod_l1_density_converges_up_to_the_default_resolution(sod):
     res = np.array(sorted(l1))
     err = np.array([l1[r] for r in res])
     assert np.all(np.diff(err) < 0)
-    # measured 0.0289 and 0.0172 at 25 and 50: each held 10% above
-    assert l1[25] <= 0.032 and l1[50] <= 0.019
+    # measured 0.02327 and 0.01325 at 25 and 50: each held 10% above
+    assert l1[25] <= 0.0256 and l1[50] <= 0.0146
     order = np.polyfit(np.log(1.0 / res), np.log(err), 1)[0]  # err ~ l0^order
-    assert order >= 0.6, order  # measured 0.68
+    assert order >= 0.75, order  # measured 0.84
 
 
-# about 25 s: with ``pytest -m long`` (the opt-in weight; its study is experiments/gas_kernels.py)
+@pytest.mark.slow
+def test_sod_keeps_converging_above_the_default_resolution(sod):
+    """At 200 particles along the tube (about 25 s): L1(rho) 0.004345 against 0.007225 at 100
+    (order 0.73; 0.0028 at 400 in ``experiments/shock_tubes.json``), held 10% above; L1(u)
+    and L1(P) fall too (0.02222 -> 0.01539, 0.00957 -> 0.00573); the gas stays on its
+    lattice (largest transverse speed 5e-14 / 2e-11 of ``u*``, held to 1e-9); the worst
+    pressure within 3 spacings of the contact 14.5% / 14.2% off ``p*``, held at 16%."""
+    runs = {100: sod}
+    sc = m.scenes.shock_tube(resolution=200)
+    runs[200] = (sc, m.simulate(sc, 0.2))
+    out = {}
+    for n, (scene, result) in runs.items():
+        st = result.state
+        err = shock_tube_errors(st, scene)
+        fluid = np.asarray(st.kind) == m.FLUID
+        vy = float(np.abs(np.asarray(st.velocity)[fluid, 1]).max()) / 0.927453
+        out[n] = (err["l1_density"], err["l1_velocity"], err["l1_pressure"], vy)
+        out[n] += (contact_pressure_error(st, scene),)
+    print("Sod (L1 rho, u, P, transverse / u*, contact):", out)
+    assert out[200][0] <= 0.0048
+    for k in (0, 1, 2):
+        assert out[200][k] < 0.85 * out[100][k]
+    assert out[100][3] <= 1e-9 and out[200][3] <= 1e-9
+    assert out[100][4] <= 0.16 and out[200][4] <= 0.16
+
+
 @pytest.mark.long
-def test_sod_with_the_wendland_weight_and_a_smoothed_start():
-    """``shock_tube(kernel="wendland")``, i.e. ``IdealGas(kernel=WendlandWeight(), radius=3.0)``,
-    on Sod at 50 particles along the tube, from the sharp jump and from one blended over a
-    spacing (``smoothing=1.0``; both runs share one compiled program). Measured: L1(rho)
-    0.01510 sharp (the MPS weight: 0.0172) and 0.01446 smoothed, held 10% above; the largest
-    transverse speed at round-off (held to 1e-9); the worst pressure within 3 spacings of the
-    contact 0.581 sharp and 0.174 smoothed, the smoothed one held 1.5x. The figures at
-    100-400 (L1 0.0090 / 0.0055 / 0.0035 sharp, 0.0079 / 0.0050 / 0.0032 smoothed) are in
-    ``experiments/gas_kernels.json``."""
+def test_the_mps_scheme_is_one_option_away():
+    """``kernel="mps", smoothing=0, count_above=0, conductivity=True``: the MPS weight at
+    3.5 l0 from the sharp jump with Price's conductivity. Sod at 50: L1(rho) 0.0172 (held 10%
+    above), its contact 80% off ``p*`` at 100 (``experiments/counted_density.json``)."""
+    sc = m.scenes.shock_tube(
+        resolution=50, kernel="mps", smoothing=0.0, count_above=0.0, conductivity=True
+    )
+    assert sc.config.material == m.effects.IdealGas()
+    assert any(isinstance(e, m.effects.ArtificialConductivity) for e in sc.config.effects)
+    l1 = shock_tube_errors(m.simulate(sc, 0.2).state, sc)["l1_density"]
+    print("MPS weight, sharp, conductivity, at 50:", l1)
+    assert l1 <= 0.019
+
+
+def test_the_start_blends_density_pressure_and_a_converging_velocity():
+    """``smoothing=s`` blends ``q_L + (q_R - q_L)(1 + tanh((x - x0)/(s dx)))/2`` of rho and P,
+    and of u where the jump converges; a diverging velocity jump stays sharp."""
     with pytest.raises(ValueError, match="smoothing"):
         m.scenes.shock_tube(smoothing=-1.0)
-    sharp = m.scenes.shock_tube(resolution=50, kernel="wendland")
-    assert sharp.config.material == m.effects.IdealGas(kernel=m.WendlandWeight(), radius=3.0)
-    smooth = m.scenes.shock_tube(resolution=50, kernel="wendland", smoothing=1.0)
-    x, p = np.asarray(smooth.state.position)[:, 0], np.asarray(smooth.state.pressure)
-    rho = np.asarray(smooth.state.density)
+    sc = m.scenes.shock_tube(resolution=50, left=(1.0, 0.5, 1.0), right=(0.125, -0.5, 0.1))
+    x = np.asarray(sc.state.position)[:, 0]
+    p, rho, u = (np.asarray(a) for a in (sc.state.pressure, sc.state.density, sc.state.velocity))
     assert np.allclose(rho[x < 0.3], 1.0) and np.allclose(rho[x > 0.7], 0.125)
     mid = np.abs(x - 0.5) < 0.26 * 0.02  # the odd rows' particles a quarter spacing away
+    assert mid.sum() >= 12
     assert np.allclose(np.abs(p[mid] - 0.55), 0.45 * np.tanh(0.25))
-    out = {}
-    for label, sc in (("sharp", sharp), ("smoothed", smooth)):
-        st = m.simulate(sc, 0.2).state
-        fluid = np.asarray(st.kind) == m.FLUID
-        out[label] = (
-            shock_tube_errors(st, sc)["l1_density"],
-            float(np.abs(np.asarray(st.velocity)[fluid, 1]).max()),
-            contact_pressure_error(st, sc),
-        )
-    print("Wendland 3.0 at 50 (L1, transverse, contact):", out)
-    assert out["sharp"][0] <= 0.0166 and out["smoothed"][0] <= 0.0159
-    assert out["sharp"][1] <= 1e-9 and out["smoothed"][1] <= 1e-9
-    assert out["smoothed"][2] <= 0.26
+    assert np.allclose(np.abs(u[mid, 0]), 0.5 * np.tanh(0.25))
+    apart = m.scenes.shock_tube(resolution=50, left=(1.0, -2.0, 0.4), right=(1.0, 2.0, 0.4))
+    xa, ua = np.asarray(apart.state.position)[:, 0], np.asarray(apart.state.velocity)[:, 0]
+    fluid = np.asarray(apart.state.kind) == m.FLUID
+    assert np.array_equal(ua[fluid], np.where(xa[fluid] < 0.5, -2.0, 2.0))
+    sharp = m.scenes.shock_tube(resolution=50, smoothing=0.0)
+    xs, ps = np.asarray(sharp.state.position)[:, 0], np.asarray(sharp.state.pressure)
+    assert np.array_equal(ps, np.where(xs < 0.5, 1.0, 0.1))
 
 
 # about 35 s: with ``pytest -m long``
 @pytest.mark.long
-def test_sod_converges_with_the_wendland_weight_from_a_start_smoothed_over_two_spacings():
-    """The set-up that meets Sod's convergence and contact aims (but not Toro 3's:
-    ``experiments/gas_kernels.json``): the Wendland weight, the jump blended over two spacings
-    and no artificial conductivity. Measured at 100 / 200: L1(rho) 0.01076 / 0.00599, held
-    10% above; the error falls (order 0.80 over 100-400 in the experiment); the worst
+def test_sod_contact_from_a_start_smoothed_over_two_spacings():
+    """Blended over two spacings, Sod's contact meets the 5% aim at the cost of a wider
+    contact. Measured at 100 / 200: L1(rho) 0.01076 / 0.00599, held 10% above; the worst
     pressure within 3 spacings of the contact 5.3% / 4.9% of ``p*``, held 1.5x; the transverse
     speed at round-off."""
     out = {}
     for n in (100, 200):
-        sc = m.scenes.shock_tube(resolution=n, kernel="wendland", smoothing=2.0)
-        sc = sc.replace(params=sc.params.replace(av_conductivity=0.0))
+        sc = m.scenes.shock_tube(resolution=n, smoothing=2.0)
         st = m.simulate(sc, 0.2).state
         fluid = np.asarray(st.kind) == m.FLUID
         out[n] = (
@@ -124,7 +148,7 @@ def test_sod_converges_with_the_wendland_weight_from_a_start_smoothed_over_two_s
             contact_pressure_error(st, sc),
             float(np.abs(np.asarray(st.velocity)[fluid, 1]).max()),
         )
-    print("Wendland, smoothing 2, no conductivity (L1, contact, transverse):", out)
+    print("smoothing 2 (L1, contact, transverse):", out)
     assert out[100][0] <= 0.0118 and out[200][0] <= 0.0066
     assert out[200][0] < out[100][0]
     assert out[100][1] <= 0.080 and out[200][1] <= 0.074
@@ -133,16 +157,17 @@ def test_sod_converges_with_the_wendland_weight_from_a_start_smoothed_over_two_s
 
 HARD = {
     # name: (closed domain: the energy change measured there, the side whose shock position is
-    # checked); measured at 50 particles: Toro 3 and 4 put the shock 0.4% / 0.5% of its travel
-    # from the exact position and change the energy by 1.8e-4 / 8e-5, LeBlanc by 3.2e-3 (its
-    # light gas is heated ahead of the shock at this resolution, so its shock position is
-    # reported by experiments/shock_tubes.py, not bounded); Einfeldt 123 and Toro 5 are open
-    # (their end pistons do work)
-    "toro3_blast_left": (1.8e-4, "right_shock"),
-    "toro4_blast_right": (8e-5, "left_shock"),
+    # checked); measured at 50 particles: Toro 3 and 4 put the shock 0.46 spacings behind the
+    # exact position (0.45 at 100: a lag of half a spacing, not a growing error) and change
+    # the energy by 1.7e-4 / 6.7e-5, LeBlanc by 2.0e-5 (its light gas is heated ahead of the
+    # shock at this resolution, so its shock position is reported by
+    # experiments/shock_tubes.py, not bounded); Einfeldt 123 and Toro 5 are open (their end
+    # pistons do work)
+    "toro3_blast_left": (1.7e-4, "right_shock"),
+    "toro4_blast_right": (6.7e-5, "left_shock"),
     "einfeldt_123": (None, None),
     "toro5_shock_collision": (None, None),
-    "leblanc": (3.2e-3, None),
+    "leblanc": (2.0e-5, None),
 }
 
 
@@ -154,8 +179,8 @@ HARD = {
 )
 def test_hard_case_stays_stable(name):
     """Finite, positive, mass exact, every CG solve converged; where closed, energy within
-    1.5x its measured change; the blast waves' shocks within 0.8% of their travel (1.5x the
-    measured 0.5%)."""
+    1.5x its measured change; the blast waves' shocks within 0.7 spacings of the exact
+    position (1.5x the measured 0.46)."""
     prob, _, _ = riemann.standard_problems()[name]
     scene = m.scenes.shock_tube_for(prob, 50)
     result = m.simulate(scene, prob.t_end)
@@ -175,8 +200,9 @@ def test_hard_case_stays_stable(name):
     if side:
         err = shock_tube_errors(st, scene)
         travel = abs(err["exact_waves"][side] - prob.x0)
+        spacing = (prob.x_range[1] - prob.x_range[0]) / 50
         print(f"{name}: shock error {err[f'{side}_error'] / travel:+.4f} of its travel")
-        assert abs(err[f"{side}_error"]) <= 0.008 * travel
+        assert abs(err[f"{side}_error"]) <= 0.7 * spacing
 
 
 def test_contact_and_preheating_measures_find_what_was_put_there():

@@ -46,8 +46,10 @@ def test_params_are_those_of_the_scene_effects():
     any other name is a clear error that lists the valid ones."""
     gas = m.scenes.shock_tube(resolution=20)
     assert gas.params.names() == [
-        "av_alpha", "av_alpha_min", "av_beta", "av_conductivity", "av_decay", "gamma"
+        "av_alpha", "av_alpha_min", "av_beta", "av_decay", "gamma"
     ]  # fmt: skip
+    with_conductivity = m.scenes.shock_tube(resolution=20, conductivity=True)
+    assert "av_conductivity" in with_conductivity.params.names()
     dam = m.scenes.dam_break(resolution=8)
     assert dam.params.names() == [
         "damping_viscosity", "gravity", "relaxation", "rest_density", "restitution",

@@ -46,8 +46,9 @@ def test_cullen_dehnen_rises_at_the_shock_and_ahead_of_it():
     25 steps) ``alpha`` at Sod's shock is near ``alpha_max``, and it has risen ahead of the
     shock already, while the gas far ahead stays at ``alpha_min``."""
     peak, ahead, far = _alpha_around_shock(m.effects.CullenDehnen())
-    # measured: peak 0.80, 2-4 l0 ahead 0.78, far ahead 0.072 (alpha_min / alpha_max)
-    assert peak > 0.7
+    # measured: peak 0.72, 2-4 l0 ahead 0.75, far ahead 0.072 (alpha_min / alpha_max); the
+    # peak held 10% below (0.80 with the MPS weight, whose kernel reaches 3.5 l0, not 3.0)
+    assert peak > 0.65
     assert ahead > 0.55
     assert far < 0.08
 
@@ -57,7 +58,7 @@ def test_morris_monaghan_stays_well_below_alpha_max_at_a_moderate_shock():
     shock, so ``alpha`` reaches less than half of ``alpha_max`` there: the reason the switch's
     ``alpha_max`` barely changes Sod's profile."""
     peak, _, far = _alpha_around_shock(m.effects.MorrisMonaghan())
-    # measured: peak 0.43 (2-4 l0 ahead of the shock 0.13)
+    # measured: peak 0.43 (2-4 l0 ahead of the shock 0.12)
     assert 0.3 < peak < 0.5
     assert far < 0.08
 

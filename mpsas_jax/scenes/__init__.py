@@ -7,6 +7,7 @@ from .base import make_state as make_state
 from .base import strip_lattice as strip_lattice
 from .blast import noh as noh
 from .blast import sedov as sedov
+from .gas import MPS_GAS as MPS_GAS
 from .gas import shock_tube as shock_tube
 from .gas import shock_tube_for as shock_tube_for
 from .liquid import DAMPING as DAMPING

@@ -4,6 +4,7 @@ ends."""
 from __future__ import annotations
 
 import dataclasses
+import types
 
 import numpy as np
 
@@ -16,15 +17,24 @@ from ..riemann import RiemannProblem
 from ..state import FLUID, WALL, Params
 from .base import Scene, check_flag, duct_lattice, make_state, strip_lattice
 
-__all__ = ["shock_tube", "shock_tube_for", "GAS_KERNELS", "gas_material"]
+__all__ = ["shock_tube", "shock_tube_for", "GAS_KERNELS", "gas_material", "MPS_GAS"]
 
 #: the gas kernels a scene may use (``kernel=``): the weight and its radius in ``l0``
 GAS_KERNELS = {"mps": (MPSWeight(), 3.5), "wendland": (WendlandWeight(), 3.0)}
 
 
+#: the MPS scheme of the tube's gas, ``shock_tube(**MPS_GAS)``: the MPS weight at 3.5 l0 from a
+#: sharp start with Price's conductivity and the continuity density everywhere (Sod's L1(rho)
+#: 0.0112 / 0.0102 / 0.0083 at 100 / 200 / 400, against the default's 0.0072 / 0.0043 / 0.0028)
+MPS_GAS = types.MappingProxyType(
+    dict(kernel="mps", smoothing=0.0, count_above=0.0, conductivity=True)
+)
+
+
 def gas_material(kernel: str = "mps", count_above: float = 0.0) -> fx.IdealGas:
     """``IdealGas`` with the kernel named ``kernel`` (:data:`GAS_KERNELS`): ``"mps"`` is
-    ``re/r - 1`` at 3.5 l0 (the default), ``"wendland"`` the Wendland weight at 3.0 l0; and
+    ``re/r - 1`` at 3.5 l0 (the blasts' default), ``"wendland"`` the Wendland weight at 3.0 l0
+    (the shock tube's); and
     the density counted through shocks whose pressure ratio exceeds ``count_above``
     (:meth:`~mpsas_jax.effects.IdealGas.counted_density`; 0: never)."""
     if kernel not in GAS_KERNELS:
@@ -48,27 +58,30 @@ def shock_tube(
     wall_layers: int = 4,
     t_end: float | None = None,
     heat_conduction: bool = False,
-    kernel: str = "mps",
-    smoothing: float = 0.0,
+    kernel: str = "wendland",
+    smoothing: float = 1.0,
     name: str = "shock_tube",
     dim: int = 2,
-    count_above: float = 0.0,
+    count_above: float | None = None,
+    conductivity: bool = False,
 ) -> Scene:
     """A Riemann problem as a 2D particle strip or a 3D duct (defaults: Sod 1978).
 
-    Particles sit on a hexagonal lattice (rows ``dy = dx sqrt(3)/2`` apart, odd rows shifted by
-    ``dx/2``) of spacing ``dx = (x_max - x_min)/resolution`` along the tube, with equal spacing
-    on both sides and per-particle mass ``m = rho dx dy`` (``docs/method.md``); the
-    kernel unit is ``l0 = sqrt(dx dy)``, the square lattice of the same particle volume. The
-    density follows the particles (continuity). The strip is ``rows`` particles high and
-    periodic across. The hexagonal lattice is the default because the conservative pressure
-    force is a pairwise repulsion, under which a square lattice shears away (a transverse
-    instability) and carries sound 4% fast; on the hexagonal one the acoustic test measures
-    1.015 c (``tests/test_acoustics.py``). Each end is a block of ``wall_layers`` layers of gas
-    particles holding that side's initial density and moving at its velocity: a closed wall when the side is
-    at rest, a piston that sends no wave otherwise (so ``left``/``right`` with nonzero
-    velocities, e.g. Einfeldt 123 or Toro's test 5, are the infinite-tube problem until a wave
-    reaches an end).
+    Particles sit on a hexagonal lattice (rows ``dy = dx sqrt(3)/2`` apart, odd rows shifted
+    ``dx/2``), ``dx = (x_max - x_min)/resolution``, equal on both sides, mass ``m = rho dx dy``
+    and kernel unit ``l0 = sqrt(dx dy)`` (``docs/method.md``). The strip is ``rows`` particles
+    high and periodic across; on a square lattice the pairwise pressure force shears the gas
+    away and carries sound 4% fast (``tests/test_acoustics.py``).
+    Each end is a block of ``wall_layers`` layers of gas particles holding that side's
+    initial density and moving at its velocity: a closed wall when the side is at rest, a
+    piston that sends no wave otherwise (Einfeldt 123 and Toro 5 are then the infinite-tube
+    problem until a wave reaches an end).
+
+    The default scheme is the Wendland weight at 3.0 l0, a start smoothed over one spacing, the
+    density counted through shocks of pressure ratio above 20 and no artificial conductivity:
+    Sod's L1(rho) is 0.0072 / 0.0043 / 0.0028 at 100 / 200 / 400 particles along the tube, and
+    every shock tube of ``data/riemann_problems.csv`` converges (``docs/validation.md``). The
+    MPS scheme is ``shock_tube(**MPS_GAS)``.
 
     Args:
       left, right: ``(rho, u, p)`` either side of the diaphragm.
@@ -81,21 +94,29 @@ def shock_tube(
       hexagonal: hexagonal (default) or square lattice.
       t_end: end time (default 0.2, the Sod convention).
       heat_conduction: add the ``HeatConduction`` effect.
-      kernel: the gas's kernel, ``"mps"`` (default) or ``"wendland"`` (:func:`gas_material`).
-      smoothing: width ``s`` of the initial jump in spacings ``dx`` (default 0: sharp). With
-        ``s > 0`` each particle takes ``q_L + (q_R - q_L)(1 + tanh((x - x0)/(s dx)))/2`` of
-        ``rho``, ``u`` and ``P``: a contact keeps the error its particles get next to a sharp
-        jump (Puri & Ramachandran 2014, arXiv:1311.2167), 60% of ``p*`` for Sod with the
-        Wendland weight against 18% with ``s = 1`` (``docs/validation.md``).
+      kernel: the gas's kernel, ``"wendland"`` (default: the Wendland weight at 3.0 l0) or
+        ``"mps"`` (``re/r - 1`` at 3.5 l0; :func:`gas_material`).
+      smoothing: width ``s`` of the initial jump in spacings ``dx`` (default 1; 0: sharp).
+        With ``s > 0`` each particle takes ``q_L + (q_R - q_L)(1 + tanh((x - x0)/(s dx)))/2``
+        of ``rho`` and ``P``, and of ``u`` where the jump converges (``u_L > u_R``); a
+        diverging velocity jump (two rarefactions, continuous for ``t > 0``) stays sharp. A
+        contact keeps the error its particles get next to a sharp jump (Puri & Ramachandran
+        2014, arXiv:1311.2167): for Sod, 58-61% of ``p*`` from a sharp start, 14% with
+        ``s = 1`` and 5% with ``s = 2``, which costs Toro 1 a wider contact
+        (``docs/validation.md``).
       dim: 2 (default) or 3: a square duct periodic across ``y`` and ``z`` on the face-centred
         cubic lattice, its nearest neighbours about ``dx`` apart: ``round(sqrt(2) resolution)``
         planes ``h`` along the tube, ``rows`` planes across each way (even), ``l0 = 2^(1/3) h``
         and end blocks ``ceil(sqrt(2) wall_layers)`` planes thick.
       count_above: where the pressures within the kernel span more than this factor and the
         gas is compressing, the density follows the kernel count instead of the continuity
-        equation (:meth:`~mpsas_jax.effects.IdealGas.counted_density`; 0, default: never).
-        With ``kernel="wendland"`` and ``count_above=20`` Toro 3's and Toro 4's errors fall
-        with resolution (``experiments/counted_density.json``).
+        equation (:meth:`~mpsas_jax.effects.IdealGas.counted_density`; 0: never). Default:
+        20 with the Wendland weight, whose blast waves' errors then fall with resolution
+        (``experiments/counted_density.json``), and 0 with the MPS weight, which it hurts.
+      conductivity: add Price's ``ArtificialConductivity`` (default False). With the
+        smoothed start it hardly changes Sod's contact (6% against 5% with ``s = 2``) and
+        it costs the blast waves most of the count's gain (Toro 3 at 100: 0.348 against
+        0.218), so the default scheme leaves it out.
     """
     prob = RiemannProblem(
         left=tuple(left),
@@ -108,15 +129,8 @@ def shock_tube(
     )
     hexagonal = _check_tube(prob, resolution, rows, hexagonal, smoothing, dim)
     geo = _TubeGeometry.of(prob, resolution, rows, hexagonal, wall_layers, dim)
-    effects = [
-        gas_material(kernel, count_above),
-        fx.ArtificialViscosity(),
-        fx.ArtificialConductivity(),
-    ]
-    effects.append(fx.Walls())
-    if heat_conduction:
-        effects.append(fx.HeatConduction())
-    config = Config(dim=dim, l0=geo.l0, effects=tuple(effects), cfl=0.25, dt_max=1.0)
+    effects = _tube_effects(kernel, count_above, conductivity, heat_conduction)
+    config = Config(dim=dim, l0=geo.l0, effects=effects, cfl=0.25, dt_max=1.0)
     check_memory(geo.count, config, what=f"shock_tube(resolution={resolution}, dim={dim})")
     # the lattice only after the memory check: a too-fine request must fail before allocating
     state, domain = _tube_particles(prob, geo, hexagonal, float(smoothing))
@@ -130,8 +144,23 @@ def shock_tube(
         t_end=prob.t_end,
         reference=prob,
         options=_tube_options(prob, resolution, rows, hexagonal, kernel, smoothing, dim)
-        | dict(count_above=float(count_above)),
+        | dict(count_above=effects[0].count_above, conductivity=bool(conductivity)),
     )
+
+
+def _tube_effects(kernel, count_above, conductivity, heat_conduction) -> tuple:
+    """The tube's terms: the gas, artificial viscosity, the conductivity if asked, the end
+    walls and Fourier conduction if asked. ``count_above=None``: 20 with the Wendland weight,
+    0 with the MPS weight."""
+    if count_above is None:
+        count_above = 20.0 if kernel == "wendland" else 0.0
+    effects = [gas_material(kernel, count_above), fx.ArtificialViscosity()]
+    if check_flag("conductivity", conductivity):
+        effects.append(fx.ArtificialConductivity())
+    effects.append(fx.Walls())
+    if check_flag("heat_conduction", heat_conduction):
+        effects.append(fx.HeatConduction())
+    return tuple(effects)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -239,12 +268,17 @@ def _tube_particles(prob, geo, hexagonal, smoothing):
         pos, ii, dy = strip_lattice(i, geo.rows, h, hexagonal)
         width = geo.rows * dy
     pos[:, 0] += x_min
+    sharp = (pos[:, 0] >= prob.x0).astype(float)
     if smoothing > 0:
         right = 0.5 * (1.0 + np.tanh((pos[:, 0] - prob.x0) / (smoothing * geo.dx)))
-        rho, u, p = (a + (b - a) * right for a, b in zip(prob.left, prob.right, strict=True))
     else:
-        on_left = pos[:, 0] < prob.x0
-        rho, u, p = (np.where(on_left, a, b) for a, b in zip(prob.left, prob.right, strict=True))
+        right = sharp
+    # a diverging velocity jump (two rarefactions, continuous for t > 0) stays sharp
+    blend = (right, right if prob.left[1] > prob.right[1] else sharp, right)
+    rho, u, p = (  # the right state exactly where f = 1 (a + (b - a) rounds)
+        np.where(f >= 1.0, b, a + (b - a) * f)
+        for a, b, f in zip(prob.left, prob.right, blend, strict=True)
+    )
     gas_end = geo.columns - geo.ext_l
     kind = np.where((ii < -geo.ext_l) | (ii >= gas_end), WALL, FLUID).astype(np.int32)
     vel = np.zeros((len(pos), geo.dim))
