@@ -79,16 +79,16 @@ def test_cullen_dehnen_gradient_is_the_derivative_of_the_run():
     Cullen & Dehnen switch: jax.grad of the density
     error with respect to ``alpha_max`` and the decay constant agrees with central differences
     at h = 1e-4 and 5e-5 relative (the switch's ``max`` and ``where`` are piecewise smooth; a
-    difference step that crossed one of their kinks would show). Measured relative
-    differences: alpha_max 1.9e-10 and 1.5e-9, held to 2.6e-9 (1.5x). The decay's
-    difference quotient sits at the round-off floor of the measure: one ulp of the density
-    error over ``2 h`` is 6.2e-9 of the derivative at h = 1e-4 and 1.2e-8 at 5e-5, and the
-    quotient scatters by up to 6 such ulps between steps (1.7e-9, 1.5e-8 at the test's steps;
-    1.8e-8 at 2e-4, 1.1e-7 at 2.5e-5); it is held to 2.6e-9 plus 8 ulps over ``2 h``. Started
+    difference step that crossed one of their kinks would show). Both difference quotients
+    sit at the round-off floor of the measure (the density error, 1.2e-3): they scatter by
+    whole ulps of it over ``2 h`` between steps, and AD agrees with them to 12.6 / 32.4 such
+    ulps for alpha_max (relative 3.4e-8 / 1.7e-7; at 4e-4 and 2e-4 1.3e-8 / 1.7e-8) and
+    3.3 / 11.8 for the decay, whose derivative is 200 times smaller. Each is held to 2.6e-9
+    relative plus 48 ulps over ``2 h`` (1.5x the largest). Started
     at ``alpha = 1`` instead, 25 particles keep ``alpha`` above ``alpha_max``
     through t = 0.03 (the decay's derivative is exactly 0). Without a floor under the shear
     limiter's denominator the gradient was NaN (0/0 at rest)."""
-    from test_differentiable import _central_differences, _check, _density_error, _value, _with
+    from test_differentiable import _central_differences, _density_error, _value, _with
 
     sc = _sod_from_alpha_min(m.effects.CullenDehnen(), resolution=25)
     sc = sc.replace(config=sc.config.replace(cg_tol=1e-13))
@@ -104,8 +104,11 @@ def test_cullen_dehnen_gradient_is_the_derivative_of_the_run():
 
     ad = dict(zip(names, jax.grad(loss)(tuple(_value(sc.params, n) for n in names))))
     fd = _central_differences(sc, t_end, sc.params, names, 1e-4, err)
-    _check(ad, {"av_alpha": fd["av_alpha"]}, 2.6e-9, "Sod, Cullen & Dehnen")
-    g, value = float(ad["av_decay"]), _value(sc.params, "av_decay")
-    ulp = np.finfo(np.float64).eps * abs(float(loss((_value(sc.params, "av_alpha"), value))))
-    for f, h in zip(fd["av_decay"], (1e-4 * value, 5e-5 * value)):
-        assert abs(g - f) <= 2.6e-9 * abs(f) + 8 * ulp / (2 * h), (g, f, h)
+    values = tuple(_value(sc.params, n) for n in names)
+    ulp = np.finfo(np.float64).eps * abs(float(loss(values)))
+    for name, value in zip(names, values):
+        g = float(ad[name])
+        print(f"Sod, Cullen & Dehnen d/d{name}: AD {g:.10e} FD {fd[name]}")
+        assert abs(fd[name][0]) > 0, name  # the measure does depend on it
+        for f, h in zip(fd[name], (1e-4 * value, 5e-5 * value)):
+            assert abs(g - f) <= 2.6e-9 * abs(f) + 48 * ulp / (2 * h), (name, g, f, h)

@@ -247,7 +247,7 @@ def test_3d_gradient_is_the_derivative_and_vmap_equals_single_runs():
     sc = m.scenes.shock_tube(dim=3, resolution=8)
 
     def measure(a):
-        st = m.simulate(sc, 0.02, params=sc.params.replace(av_alpha=a)).state
+        st = m.simulate(sc, 0.05, params=sc.params.replace(av_alpha=a)).state
         fluid = st.kind == m.FLUID
         return jnp.sum(jnp.where(fluid, st.density * st.position[:, 0], 0.0)) / jnp.sum(fluid)
 
@@ -256,9 +256,11 @@ def test_3d_gradient_is_the_derivative_and_vmap_equals_single_runs():
     shifted = jnp.asarray([0.9 + h, 0.9 - h])
     singles = [float(measure(float(a))) for a in np.asarray(shifted)]
     fd = (singles[0] - singles[1]) / (2 * h)
-    # measured: 2.2e-8 relative at h = 1e-4 (the same at h/2 and 2h), the round-off of the
-    # difference (1e-16 |measure| / h is about 2e-7 of it); held to 1.5x
-    assert abs(g - fd) <= 3.3e-8 * abs(fd) and abs(fd) > 0
+    # to t = 0.05: from the blended start the artificial viscosity has not acted by t = 0.02,
+    # where the run does not depend on av_alpha at all (AD and differences both exactly 0).
+    # measured: 1.4e-7 relative at h = 1e-4, below the round-off of the difference (one ulp
+    # of the measure over 2h is 2.6e-7 of it); held to 1.5x that ulp
+    assert abs(g - fd) <= 4e-7 * abs(fd) and abs(fd) > 0
     # the same steps batched and alone: only the reduction order may differ
     np.testing.assert_allclose(np.asarray(jax.vmap(measure)(shifted)), singles, rtol=1e-12)
 
