@@ -78,7 +78,9 @@ TUBES = {
 def scene_for(name, resolution, setup):
     kernel, radius, alpha_u, smoothing, count_above = setup
     prob = riemann.standard_problems()[name][0]
-    options = dict(m.scenes.MPS_GAS, smoothing=smoothing)  # with the conductivity, to set
+    # from the MPS scheme's tube, whose conductivity term the set-up's alpha_u then scales
+    # (0: the term adds exactly nothing, as in the default tube without it)
+    options = dict(m.scenes.MPS_GAS, smoothing=smoothing)
     scene = m.scenes.shock_tube_for(prob, resolution, **options)
     effects = tuple(
         dataclasses.replace(e, kernel=kernel, radius=radius, count_above=count_above)

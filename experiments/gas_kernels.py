@@ -180,7 +180,7 @@ SMOOTHED = {
 def tube_errors(name, resolution, kernel, radius, conductivity, smoothing=0.0):
     """L1 errors (and for Sod the transverse speed and the contact's pressure error)."""
     prob = riemann.standard_problems()[name][0]
-    scene = m.scenes.shock_tube_for(prob, resolution, **(MPS_GAS | dict(smoothing=smoothing)))
+    scene = m.scenes.shock_tube_for(prob, resolution, **dict(MPS_GAS, smoothing=smoothing))
     scene = with_kernel(scene, kernel, radius)
     scene = scene.replace(params=scene.params.replace(av_conductivity=conductivity))
     st = m.simulate(scene, prob.t_end, progress=False).state

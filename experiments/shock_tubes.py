@@ -46,7 +46,7 @@ import numpy as np  # noqa: E402
 import mpsas_jax as m  # noqa: E402
 from mpsas_jax import effects as fx  # noqa: E402
 from mpsas_jax import plot, riemann  # noqa: E402
-from mpsas_jax.kernel import WendlandWeight  # noqa: E402
+from mpsas_jax.scenes.gas import gas_material  # noqa: E402
 from mpsas_jax.validation import shock_tube_errors  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
@@ -168,7 +168,7 @@ def hard_cases(names, resolution=50):
 
 
 #: the default tube's gas: the Wendland weight at 3.0 l0, counted through strong shocks
-WENDLAND_GAS = fx.IdealGas(kernel=WendlandWeight(), radius=3.0, count_above=20.0)
+WENDLAND_GAS = gas_material("wendland", 20.0)
 
 
 def acoustic_speeds():
