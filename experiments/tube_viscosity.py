@@ -108,7 +108,9 @@ def plot(out):
                         width=0.7 / len(labels), color=f"C{i}", label=label if k == 0 else None)  # fmt: skip
     axes[0].set(xticks=range(len(labels)), title="Sod at 100: largest u behind the shock / u* - 1")
     axes[0].set_xticklabels(labels, rotation=20, fontsize=7)
-    axes[1].set(xticks=[0.35, 4.35, 8.35], title="L1(rho) at 50 over that with the package constants")
+    axes[1].set(
+        xticks=[0.35, 4.35, 8.35], title="L1(rho) at 50 over that with the package constants"
+    )
     axes[1].set_xticklabels(["Toro 1", "Toro 3", "Toro 4"])
     axes[1].axhline(1.0, color="k", lw=0.8)
     axes[1].legend(fontsize=7)
