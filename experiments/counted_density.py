@@ -3,8 +3,9 @@ continuity density, on every shock tube.
 
 Set-ups (``SETUPS``): the MPS scheme (MPS weight at 3.5 l0), the Wendland weight at 3.0 l0
 with and without the count, and the Wendland weight from a start smoothed over two spacings
-with the count, with and without conductivity, and over one and 1.5 spacings without it
-(over one: the default scheme). For each:
+with the count, with and without conductivity, and over one and 1.5 spacings without it, all
+with Morris & Monaghan's switch; and over one spacing without conductivity with Cullen &
+Dehnen's switch (the default scheme). For each:
 Sod at 100 / 200 / 400 particles along the tube (L1 of rho, u and P, the fitted order over
 100-400, the transverse speed over u*, the contact's pressure error), Toro 1, 3, 4, 5 and
 Einfeldt 123 at 50 / 100 (Toro 3 also at 200), and LeBlanc at 50 / 100 (whether it finishes,
@@ -50,20 +51,25 @@ sys.path.insert(0, str(HERE))
 from blasts import machine  # noqa: E402
 from gas_kernels import order_100_400, total_energy, transverse  # noqa: E402
 
-#: label: (kernel, radius, av_conductivity, smoothing in spacings, count_above)
+#: label: (kernel, radius, av_conductivity, smoothing in spacings, count_above, switch)
 SETUPS = {
-    "MPS 3.5 l0": (MPSWeight(), 3.5, 1.0, 0.0, 0.0),
-    "Wendland 3.0 l0": (WendlandWeight(), 3.0, 1.0, 0.0, 0.0),
-    "Wendland 3.0 l0, counted": (WendlandWeight(), 3.0, 1.0, 0.0, 20.0),
-    "Wendland 3.0 l0, smoothing 2, counted": (WendlandWeight(), 3.0, 1.0, 2.0, 20.0),
+    "MPS 3.5 l0": (MPSWeight(), 3.5, 1.0, 0.0, 0.0, "morris_monaghan"),
+    "Wendland 3.0 l0": (WendlandWeight(), 3.0, 1.0, 0.0, 0.0, "morris_monaghan"),
+    "Wendland 3.0 l0, counted": (WendlandWeight(), 3.0, 1.0, 0.0, 20.0, "morris_monaghan"),
+    "Wendland 3.0 l0, smoothing 2, counted": (
+        WendlandWeight(), 3.0, 1.0, 2.0, 20.0, "morris_monaghan",
+    ),
     "Wendland 3.0 l0, smoothing 2, no conductivity, counted": (
-        WendlandWeight(), 3.0, 0.0, 2.0, 20.0,
+        WendlandWeight(), 3.0, 0.0, 2.0, 20.0, "morris_monaghan",
     ),
     "Wendland 3.0 l0, smoothing 1, no conductivity, counted": (
-        WendlandWeight(), 3.0, 0.0, 1.0, 20.0,
+        WendlandWeight(), 3.0, 0.0, 1.0, 20.0, "morris_monaghan",
     ),
     "Wendland 3.0 l0, smoothing 1.5, no conductivity, counted": (
-        WendlandWeight(), 3.0, 0.0, 1.5, 20.0,
+        WendlandWeight(), 3.0, 0.0, 1.5, 20.0, "morris_monaghan",
+    ),
+    "Wendland 3.0 l0, smoothing 1, no conductivity, counted, Cullen & Dehnen": (
+        WendlandWeight(), 3.0, 0.0, 1.0, 20.0, "cullen_dehnen",
     ),
 }  # fmt: skip
 TUBES = {
@@ -76,11 +82,11 @@ TUBES = {
 
 
 def scene_for(name, resolution, setup):
-    kernel, radius, alpha_u, smoothing, count_above = setup
+    kernel, radius, alpha_u, smoothing, count_above, switch = setup
     prob = riemann.standard_problems()[name][0]
     # from the MPS scheme's tube, whose conductivity term the set-up's alpha_u then scales
     # (0: the term adds exactly nothing, as in the default tube without it)
-    options = dict(m.scenes.MPS_GAS, smoothing=smoothing)
+    options = dict(m.scenes.MPS_GAS, smoothing=smoothing, switch=switch)
     scene = m.scenes.shock_tube_for(prob, resolution, **options)
     effects = tuple(
         dataclasses.replace(e, kernel=kernel, radius=radius, count_above=count_above)

@@ -3,8 +3,9 @@
 Produces every shock-tube figure quoted in docs/validation.md and docs/limitations.md:
 
 * Sod at 25/50/100/200/400 particles along the tube: L1 errors of rho, u, P against the exact
-  solution, shock/contact position errors, overshoot, energy drift, the fitted orders of
-  L1(rho) in l0 over 25-100, 50-100, 50-200, 100-200 and 100-400,
+  solution, shock/contact position errors, overshoot, the contact's pressure blip and the
+  velocity's ringing between contact and shock, energy drift, the fitted orders of L1(rho)
+  in l0 over 25-100, 50-100, 50-200, 100-200 and 100-400 (and of L1(u), L1(P) over 100-400),
   wall time (compile excluded: a warm-up run of the same shape precedes the timed one);
 * Toro 3, Toro 4, Einfeldt 123, Toro 5 and LeBlanc at 50 particles: finiteness, minimum density
   and pressure, energy drift, worst CG residual, shock position error (or the error raised);
@@ -47,7 +48,11 @@ import mpsas_jax as m  # noqa: E402
 from mpsas_jax import effects as fx  # noqa: E402
 from mpsas_jax import plot, riemann  # noqa: E402
 from mpsas_jax.scenes.gas import gas_material  # noqa: E402
-from mpsas_jax.validation import shock_tube_errors  # noqa: E402
+from mpsas_jax.validation import (  # noqa: E402
+    contact_pressure_error,
+    plateau_velocity,
+    shock_tube_errors,
+)
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests"))
@@ -88,6 +93,8 @@ def sod_study(resolutions):
                 shock_error=err["right_shock_error"],
                 contact_error=err["contact_error"],
                 overshoot=err["overshoot"],
+                contact_pressure_error=contact_pressure_error(st, scene),
+                plateau_velocity_max_std=_plateau(st, scene),
                 energy_drift=total_energy(st) / total_energy(scene.state) - 1,
                 max_transverse_velocity=float(vy),
                 cg_residual_max=result.stats["cg_residual_max"],
@@ -98,13 +105,23 @@ def sod_study(resolutions):
     return rows, states
 
 
-def fitted_order(rows, resolutions):
-    """Log-log slope of L1(rho) against l0 over the given resolutions (None if fewer than 2)."""
+def _plateau(state, scene):
+    """``(max u, std u)/u*`` between contact and shock, or None where no gas lies 3 spacings
+    inside both (at 25 particles the plateau is under 6 spacings wide)."""
+    try:
+        return list(plateau_velocity(state, scene))
+    except ValueError:
+        return None
+
+
+def fitted_order(rows, resolutions, key="l1_density"):
+    """Log-log slope of ``key`` (L1(rho)) against l0 over the given resolutions (None if fewer
+    than 2)."""
     sel = [r for r in rows if r["resolution"] in resolutions]
     if len(sel) < 2:
         return None
     l0 = np.array([r["l0"] for r in sel])
-    l1 = np.array([r["l1_density"] for r in sel])
+    l1 = np.array([r[key] for r in sel])
     return float(np.polyfit(np.log(l0), np.log(l1), 1)[0])
 
 
@@ -255,6 +272,8 @@ def main():
         for a, b in ((25, 100), (50, 100), (50, 200), (100, 200), (100, 400))
     }
     print("fitted orders of L1(rho):", orders, flush=True)
+    above = [r for r in resolutions if 100 <= r <= 400]
+    orders_u_p = {key: fitted_order(sod, above, key) for key in ("l1_velocity", "l1_pressure")}
     cases = hard_cases(hard)
     acoustic = acoustic_speeds()
     record = dict(
@@ -266,6 +285,7 @@ def main():
         ),
         sod=sod,
         sod_l1_density_order=orders,
+        sod_order_100_400=orders_u_p,
         hard_cases=cases,
         acoustic_speed_ratio=acoustic,
     )

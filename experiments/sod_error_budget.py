@@ -7,7 +7,7 @@
   L1 and its mean error, the right plateau's signed density and pressure error, the L1 of the
   density averaged over the strip's rows (1 spacing bins along the tube), and the largest
   pressure error within 3 l0 of the contact over p*.
-* ``dissipation``: L1(rho) at 200 particles with the Morris & Monaghan switch (the default),
+* ``dissipation``: L1(rho) at 200 particles with the Morris & Monaghan switch (the MPS scheme's),
   the Cullen & Dehnen switch at ``alpha_max`` 0.9, 1.5 and 2.5, and a constant alpha = 1.
 
 Writes ``experiments/sod_error_budget.json`` and ``sod_error_budget.png`` (about 6 minutes on

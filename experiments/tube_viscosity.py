@@ -1,14 +1,17 @@
-"""The default shock tube's viscosity constants: what they do to the velocity behind Sod's
-shock and to the blast waves.
+"""The default shock tube's viscosity: its switch and constants, and what they do to the
+velocity behind Sod's shock and to the blast waves.
 
-Settings (``SETTINGS``): the package constants, the constants tuned on Sod by
-``tune_artificial_viscosity.py --tag default`` (read from its JSON), two settings between them
-(alpha = 1.5, beta = 3; alpha_min = 0.2 alone), the package constants with Price's
-conductivity, and the MPS scheme (``scenes.MPS_GAS``) for comparison. For each: Sod at 100 particles (L1(rho), the velocity between contact and shock
-over ``u*``: largest and standard deviation, the contact's worst pressure), Toro 1, 3 and 4
-at 50. For the tuned constants also Sod at 200 and 400, Toro 1, 3, 4 and 5 at 100, Toro 5 at
-50 and LeBlanc at 50 (its pre-heating over the shock's travel). Writes
-``experiments/tube_viscosity.json`` and ``.png`` (about 7 minutes on a 2-core CPU,
+Settings (``SETTINGS``): the package's tube (Cullen & Dehnen's switch), the same tube with
+Morris & Monaghan's switch, the constants tuned on Sod by ``tune_artificial_viscosity.py --tag
+default`` (read from its JSON), Morris & Monaghan's switch with the constants tuned for it
+(``_default_mm.json``), ``alpha_max = 2`` with ``beta`` kept (a setting between the package's
+and the tuned ones), the package's tube with Price's conductivity, and the MPS scheme
+(``scenes.MPS_GAS``) for comparison. For each: Sod at 100 particles (L1(rho), the velocity between contact and
+shock over ``u*`` (``validation.plateau_velocity``): largest and standard deviation, the
+contact's worst pressure), Toro 1, 3 and 4 at 50. For the first four also Sod at 200 and
+400, Toro 1, 3, 4 and 5 at 100, Toro 5 at 50 and LeBlanc at 50 (its pre-heating over the
+shock's travel). Every row records its wall time (compile included). Writes
+``experiments/tube_viscosity.json`` and ``.png`` (about 15 minutes on a 2-core CPU,
 float64)::
 
     python experiments/tube_viscosity.py
@@ -18,6 +21,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from pathlib import Path
 
 import jax
@@ -28,12 +32,12 @@ import matplotlib  # noqa: E402
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 
 import mpsas_jax as m  # noqa: E402
 from mpsas_jax import riemann  # noqa: E402
 from mpsas_jax.validation import (  # noqa: E402
     contact_pressure_error,
+    plateau_velocity,
     preheating_extent,
     shock_tube_errors,
 )
@@ -43,15 +47,24 @@ sys.path.insert(0, str(HERE))
 from blasts import machine  # noqa: E402
 
 TUNED = json.loads((HERE / "tune_artificial_viscosity_default.json").read_text())["tuned"]
+TUNED_MM = json.loads((HERE / "tune_artificial_viscosity_default_mm.json").read_text())["tuned"]
 #: label: (params to change, scene options)
 SETTINGS = {
     "package constants": ({}, {}),
+    "Morris & Monaghan switch": ({}, dict(switch="morris_monaghan")),
     "tuned on Sod": (TUNED, {}),
-    "alpha 1.5, beta 3": (dict(av_alpha=1.5, av_beta=3.0), {}),
-    "alpha_min 0.2": (dict(av_alpha_min=0.2), {}),
+    "Morris & Monaghan, tuned on Sod for it": (TUNED_MM, dict(switch="morris_monaghan")),
+    "alpha_max 2": (dict(av_alpha=2.0), {}),
     "package constants, conductivity": ({}, dict(conductivity=True)),
     "MPS scheme": ({}, dict(m.scenes.MPS_GAS)),
 }
+#: the settings that also run ``MORE``
+FULL = (
+    "package constants",
+    "Morris & Monaghan switch",
+    "tuned on Sod",
+    "Morris & Monaghan, tuned on Sod for it",
+)
 BASE = [
     ("sod", 100),
     ("toro1_modified_sod", 50),
@@ -65,27 +78,17 @@ MORE = (
 )
 
 
-def ringing(state, scene):
-    """The velocity between the contact and the shock (3 spacings in from each) over ``u*``:
-    its largest value and its standard deviation."""
-    prob, t = scene.reference, float(np.asarray(state.time))
-    waves = riemann.wave_positions(prob, t)
-    dx = (prob.x_range[1] - prob.x_range[0]) / scene.options["resolution"]
-    x, u = np.asarray(state.position)[:, 0], np.asarray(state.velocity)[:, 0]
-    band = (np.asarray(state.kind) == m.FLUID) & (x > waves["contact"] + 3 * dx)
-    band &= x < waves["right_shock"] - 3 * dx
-    u_star = prob.star()[1]
-    return float(u[band].max() / u_star), float(u[band].std() / u_star)
-
-
 def run(name, n, changes, options):
     prob = riemann.standard_problems()[name][0]
     scene = m.scenes.shock_tube_for(prob, n, **options)
+    t0 = time.perf_counter()
     st = m.simulate(scene, prob.t_end, params=scene.params.replace(**changes), progress=False)
-    st = st.state
-    row = dict(problem=name, resolution=n, l1_density=shock_tube_errors(st, scene)["l1_density"])
+    wall, st = time.perf_counter() - t0, st.state
+    err = shock_tube_errors(st, scene)
+    row = dict(problem=name, resolution=n, wall_s_with_compile=wall)
+    row.update({k: err[k] for k in ("l1_density", "l1_velocity", "l1_pressure")})
     if name == "sod":
-        row["velocity_max"], row["velocity_std"] = ringing(st, scene)
+        row["velocity_max"], row["velocity_std"] = plateau_velocity(st, scene)
         row["contact"] = contact_pressure_error(st, scene)
     if name == "leblanc":
         travel = riemann.wave_positions(prob, prob.t_end)["right_shock"] - prob.x0
@@ -95,7 +98,7 @@ def run(name, n, changes, options):
 
 
 def plot(out):
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4))
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4))
     labels = list(out["settings"])
     for i, label in enumerate(labels):
         rows = {(r["problem"], r["resolution"]): r for r in out["settings"][label]}
@@ -114,6 +117,13 @@ def plot(out):
     axes[1].set_xticklabels(["Toro 1", "Toro 3", "Toro 4"])
     axes[1].axhline(1.0, color="k", lw=0.8)
     axes[1].legend(fontsize=7)
+    for i, label in enumerate(labels):
+        sod = sorted((r["resolution"], r["l1_density"]) for r in out["settings"][label]
+                     if r["problem"] == "sod")  # fmt: skip
+        if len(sod) > 1:
+            axes[2].loglog(*zip(*sod), "o-", color=f"C{i}", label=label)
+    axes[2].set(xlabel="particles along the tube", ylabel="L1(rho)", title="Sod")
+    axes[2].legend(fontsize=7)
     fig.suptitle(f"the default tube's viscosity constants; {out['machine']}, float64", fontsize=9)
     fig.tight_layout()
     fig.savefig(HERE / "tube_viscosity.png", dpi=110)
@@ -122,7 +132,7 @@ def plot(out):
 def main():
     out = dict(machine=machine(), tuned=TUNED, settings={})
     for label, (changes, options) in SETTINGS.items():
-        cases = BASE + (MORE if label == "tuned on Sod" else [])
+        cases = BASE + (MORE if label in FULL else [])
         out["settings"][label] = [run(name, n, changes, options) for name, n in cases]
         (HERE / "tube_viscosity.json").write_text(json.dumps(out, indent=1))
     plot(out)

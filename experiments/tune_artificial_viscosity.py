@@ -9,7 +9,7 @@ switch's floor ``alpha_min`` and decay rate, and Price's conductivity ``alpha_u`
 (``av_conductivity``), optimised in log space (they stay positive). The start is the published,
 untuned set: Monaghan (1992) ``alpha = 1, beta = 2``, Morris & Monaghan (1997) ``alpha_min =
 0.1``, decay 0.2, Price (2008) ``alpha_u = 1``. ``--switch`` picks the switch the whole study
-uses (Morris & Monaghan, the package default, or Cullen & Dehnen 2010), ``--kernel`` the
+uses (Cullen & Dehnen 2010, the shock tube's default, or Morris & Monaghan 1997), ``--kernel`` the
 gas's weight (``mps``: the MPS scheme, from a sharp start and without the count) and
 ``--conductivity`` adds Price's conductivity (the default tube has none, so its study tunes
 the four viscosity constants).
@@ -25,13 +25,12 @@ Writes ``experiments/tune_artificial_viscosity[_TAG].json`` and ``.png`` (loss c
 paths, the held-out blast's profile). About 15 minutes on a 2-core CPU (float64)::
 
     python experiments/tune_artificial_viscosity.py [--iterations 15] [--tune-resolution 100]
-        [--switch cullen-dehnen] [--kernel mps] [--conductivity] [--tag cd]
+        [--switch morris-monaghan] [--kernel mps] [--conductivity] [--tag mm]
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 import time
@@ -50,7 +49,6 @@ import numpy as np  # noqa: E402
 import optax  # noqa: E402
 
 import mpsas_jax as m  # noqa: E402
-from mpsas_jax import effects as fx  # noqa: E402
 from mpsas_jax.riemann import sample, standard_problems  # noqa: E402
 from mpsas_jax.scenes.gas import GAS_KERNELS  # noqa: E402
 from mpsas_jax.validation import shock_tube_errors  # noqa: E402
@@ -70,7 +68,8 @@ START = {
     "av_decay": 0.2,
     "av_conductivity": 1.0,
 }
-SWITCHES = {"morris-monaghan": fx.MorrisMonaghan(), "cullen-dehnen": fx.CullenDehnen()}
+#: the command line's switch names -> ``shock_tube(switch=...)``
+SWITCHES = {"morris-monaghan": "morris_monaghan", "cullen-dehnen": "cullen_dehnen"}
 HELD_OUT = ("toro1_modified_sod", "toro3_blast_left")
 CHECK_RESOLUTIONS = (100, 200)
 
@@ -84,15 +83,8 @@ def scene_for(name, resolution, switch, kernel, conductivity=False):
     options = {} if kernel is None else dict(kernel=kernel)
     if kernel == "mps":  # the MPS scheme: its weight from a sharp start, no count
         options = dict(m.scenes.MPS_GAS)
-    options["conductivity"] = conductivity
-    scene = m.scenes.shock_tube_for(name, resolution, **options)
-    effects = tuple(
-        dataclasses.replace(e, switch=SWITCHES[switch])
-        if isinstance(e, fx.ArtificialViscosity)
-        else e
-        for e in scene.config.effects
-    )
-    return scene.replace(config=scene.config.replace(effects=effects))
+    options.update(conductivity=conductivity, switch=SWITCHES[switch])
+    return m.scenes.shock_tube_for(name, resolution, **options)
 
 
 def l1_loss(scene):
@@ -204,7 +196,7 @@ def main():
     ap.add_argument("--iterations", type=int, default=15)
     ap.add_argument("--tune-resolution", type=int, default=100)
     ap.add_argument("--learning-rate", type=float, default=0.15)
-    ap.add_argument("--switch", choices=sorted(SWITCHES), default="morris-monaghan")
+    ap.add_argument("--switch", choices=sorted(SWITCHES), default="cullen-dehnen")
     ap.add_argument("--kernel", choices=sorted(GAS_KERNELS), default=None)
     ap.add_argument("--conductivity", action="store_true", help="add Price's conductivity")
     ap.add_argument("--tag", default="", help="suffix of the output file names")

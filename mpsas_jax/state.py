@@ -42,8 +42,9 @@ class State:
       pressure: ``(N,)`` thermodynamic pressure ``P`` (not the MPS-AS variable ``p = P/rho``).
       energy: ``(N,)`` specific internal energy ``e`` (gas scenes; zero for liquids).
       mass: ``(N,)`` particle mass.
-      alpha: ``(N,)`` per-particle artificial-viscosity coefficient of the Morris & Monaghan
-        (1997) switch (``ArtificialViscosity(switch=True)``); unused otherwise.
+      alpha: ``(N,)`` per-particle artificial-viscosity coefficient of the switch
+        (``ArtificialViscosity(switch=...)``: Morris & Monaghan 1997 or Cullen & Dehnen 2010);
+        unused otherwise.
       kind: ``(N,)`` int32, one of :data:`FLUID`, :data:`WALL`, :data:`DUMMY`.
       time: ``()`` simulated time.
     """
@@ -100,7 +101,7 @@ class Params:
       ``rest_density`` ``rho0``, and ``relaxation``, the weight ``gamma_r`` of the
       density-error source ``gamma_r (n - n0)/(n0 dt^2)`` (Tanaka & Masunaga 2010);
     * ``ArtificialViscosity``: ``av_alpha``, ``av_beta`` (Monaghan 1992), ``av_alpha_min``,
-      ``av_decay`` (the Morris & Monaghan 1997 switch: floor of ``alpha`` and decay constant).
+      ``av_decay`` (the switch's floor of ``alpha`` and decay constant, read by both switches).
       The defaults (0.90, 2.04, 0.065, 0.110) were tuned by gradient descent on Sod
       (``experiments/tune_artificial_viscosity.py``) and checked on a held-out shock tube
       (``docs/differentiability.md``);

@@ -1,8 +1,8 @@
 """Validation measures against exact solutions and experiments (``docs/validation.md``).
 
 * shock tubes: L1 errors of density, velocity and pressure against the exact Riemann solution,
-  shock and contact positions, overshoot behind the shock, the pressure blip at the contact and
-  the pre-heating ahead of the shock;
+  shock and contact positions, overshoot behind the shock, the pressure blip at the contact, the
+  velocity's ringing between contact and shock and the pre-heating ahead of the shock;
 * dam break: surge front ``Z(t)`` and its mean relative deviation from Martin & Moyce (1952);
 * hydrostatic tank: bottom pressure against ``rho g H``;
 * liquid noise: the pressure noise (each particle's pressure against its neighbours' mean), the
@@ -24,6 +24,7 @@ from .state import FLUID, WALL
 __all__ = [
     "martin_moyce",
     "shock_tube_errors",
+    "plateau_velocity",
     "blend_shift",
     "contact_pressure_error",
     "preheating_extent",
@@ -159,6 +160,35 @@ def contact_pressure_error(state, scene, spacings: float = 3.0) -> float:
     near = np.abs(x - wave_positions(prob, t)["contact"]) <= spacings * dx
     p_star = prob.star()[0]
     return float(np.max(np.abs(p[near] - p_star)) / p_star) if near.any() else float("nan")
+
+
+def plateau_velocity(state, scene, spacings: float = 3.0) -> tuple[float, float]:
+    """The velocity's ringing between the contact and the right-moving shock, where the exact
+    velocity is the constant ``u*``: ``(max u / u*, std(u) / u*)`` over the gas more than
+    ``spacings`` lattice spacings (``dx`` along the tube) inside both waves (a problem whose
+    gas there moves right, ``u* > 0``, as in Sod's)."""
+    prob = scene.reference
+    t = float(np.asarray(state.time))
+    waves = wave_positions(prob, t)
+    if "right_shock" not in waves:
+        raise ValueError(f"{prob.name!r} has no right-moving shock (its waves: {sorted(waves)})")
+    u_star = prob.star()[1]
+    if not u_star > 0:
+        raise ValueError(
+            f"plateau_velocity measures the ringing relative to u* > 0; {prob.name!r} has "
+            f"u* = {u_star:g}: compare its velocity with riemann.sample instead"
+        )
+    dx = (prob.x_range[1] - prob.x_range[0]) / scene.options["resolution"]
+    fluid = _tube_mask(state, scene)
+    x = np.asarray(state.position)[fluid, 0]
+    u = np.asarray(state.velocity)[fluid, 0]
+    band = (x > waves["contact"] + spacings * dx) & (x < waves["right_shock"] - spacings * dx)
+    if not band.any():
+        raise ValueError(
+            f"no gas lies {spacings} spacings inside both the contact and the shock at t = {t}; "
+            "run longer or at a finer resolution"
+        )
+    return float(u[band].max() / u_star), float(u[band].std() / u_star)
 
 
 def preheating_extent(state, scene, level: float = 1.01) -> float:

@@ -311,29 +311,24 @@ def test_an_unconverged_adjoint_solve_makes_the_gradient_nan():
     assert np.isnan(float(jax.grad(f)(1.0, 10.0)))
 
 
-def _theil_sen(x, y):
-    """Median of the pairwise slopes (Theil 1950, Sen 1968): a line fit that ignores a few
-    outlying points."""
-    s = [(y[j] - y[i]) / (x[j] - x[i]) for i in range(len(x)) for j in range(i + 1, len(x))]
-    return float(np.median(s))
-
-
 @pytest.mark.long
 def test_gradient_over_a_full_sod_run_is_finite_and_informative():
     """Sod with 50 particles along the tube to t = 0.2, 100 fixed steps: back-propagating
     through the whole run neither blows up nor vanishes. The gradient of the density error
-    with respect to alpha and beta agrees with the slope of the loss itself, fitted
-    (Theil-Sen) to 5 runs at alpha = 1 +- 0.04 (and beta = 2 +- 0.04), run as one batched
-    sweep. Measured: alpha AD 4.835e-6 against the fit 4.810e-6 (0.54%; 0.28% against a fit
-    to 9 runs, so the rest is the fit's own curvature error), beta 6.736e-6 against 6.733e-6
-    (0.04%); held to 0.8% (1.5x the larger).
+    with respect to alpha and beta agrees with the slope at the centre of a cubic fitted to
+    9 runs at alpha = 1 +- 0.04 (and beta = 2 +- 0.04), run as one batched sweep. Measured
+    with Cullen & Dehnen's switch (the tube's default): alpha AD 4.405e-6 against the fit
+    4.381e-6 (0.54%), beta 3.456e-6 against 3.462e-6 (0.16%); held to 0.8% (1.5x the
+    larger). With Morris & Monaghan's switch both agree to 0.005%.
 
     Why a fit over +-0.04 and not central differences at a small step: over a whole run the
     loss can have small jumps (discrete events of the scheme; with 100 particles at t = 0.2 it
     sits 3.0e-7 below the line through its neighbours at alpha = 0.98, on a loss of 6.0e-4),
-    and a single difference that straddles one measures the jump, not the slope. The steps
-    are fixed so that the runs take the same number of steps (an adaptive run's count moves
-    with alpha).
+    and a single difference that straddles one measures the jump, not the slope. Why a
+    cubic: with Cullen & Dehnen's switch the loss curves over that range (the central
+    difference over +-0.04 is 7.6% above AD; at 1e-5 it agrees with AD to 6e-8), and a
+    straight line through it (Theil-Sen over 5 runs) is 6% off. The steps are fixed so that
+    the runs take the same number of steps (an adaptive run's count moves with alpha).
     """
     sc = m.scenes.shock_tube(resolution=50)
     cfg = sc.config.replace(fixed_dt=True, dt_max=0.2 / 100, force_cfl=0.0, cg_tol=1e-12)
@@ -347,11 +342,11 @@ def test_gradient_over_a_full_sod_run_is_finite_and_informative():
         return err(m.simulate(sc, 0.2, params=p0.replace(av_alpha=a, av_beta=b)).state)
 
     ga, gb = (float(g) for g in jax.grad(loss, argnums=(0, 1))(1.0, 2.0))
-    d = np.linspace(-0.04, 0.04, 5)
+    d = np.linspace(-0.04, 0.04, 9)
     members = [p0.replace(av_alpha=1.0 + x, av_beta=2.0) for x in d]
     members += [p0.replace(av_alpha=1.0, av_beta=2.0 + x) for x in d]
     vals = np.asarray(err(m.sweep(sc, 0.2, members).state))
-    fa, fb = _theil_sen(d, vals[:5]), _theil_sen(d, vals[5:])
+    fa, fb = (float(np.polyfit(d, v, 3)[2]) for v in (vals[:9], vals[9:]))
     print(f"full Sod: dL/dalpha AD {ga:.5e} fit {fa:.5e}; dL/dbeta AD {gb:.5e} fit {fb:.5e}")
     assert np.isfinite(ga) and np.isfinite(gb)
     assert abs(ga - fa) <= 0.008 * abs(fa)

@@ -10,7 +10,7 @@ from helpers import total_energy
 
 import mpsas_jax as m
 from mpsas_jax import riemann
-from mpsas_jax.validation import contact_pressure_error, shock_tube_errors
+from mpsas_jax.validation import contact_pressure_error, plateau_velocity, shock_tube_errors
 
 
 @pytest.fixture(scope="module")
@@ -21,22 +21,33 @@ def sod():
 
 def test_sod_accuracy(sod):
     """Default Sod at t = 0.2, positions straight from ``result.state`` into the exact
-    solution. Measured (float64): L1(rho) 0.007225, L1(u) 0.02222, L1(P) 0.009573, the shock
-    0.00312 left of the exact position (0.31 spacings), the contact 2.0e-5 from where the
+    solution. Measured (float64): L1(rho) 0.006875, L1(u) 0.02185, L1(P) 0.009100, the shock
+    0.00252 left of the exact position (0.25 spacings), the contact 7.2e-5 from where the
     blended start puts it (``validation.blend_shift``: 0.0071 left of the exact contact), and
-    an overshoot behind the shock of 6.3%. Each bound sits about 10% above its measured value
+    an overshoot behind the shock of 3.8%. Each bound sits about 10% above its measured value
     (the contact's, a difference of two particle positions, at 0.03 spacings), so a 20% slip
     fails."""
     scene, result = sod
     err = shock_tube_errors(result.state, scene)
     print({k: v for k, v in err.items() if k != "exact_waves"})
-    assert err["l1_density"] <= 0.0080
-    assert err["l1_velocity"] <= 0.0245
-    assert err["l1_pressure"] <= 0.0106
-    assert abs(err["right_shock_measured"] - 0.85043) <= 0.0035
+    assert err["l1_density"] <= 0.0076
+    assert err["l1_velocity"] <= 0.0240
+    assert err["l1_pressure"] <= 0.0100
+    assert abs(err["right_shock_measured"] - 0.85043) <= 0.0028
     assert abs(err["contact_error"]) <= 3e-4
-    assert err["overshoot"] <= 0.070
+    assert err["overshoot"] <= 0.042
     assert result.stats["cg_residual_max"] < 10 * scene.config.tolerance(np.float64)
+
+
+def test_sod_velocity_between_contact_and_shock(sod):
+    """Between the contact and the shock the exact velocity is ``u*``. Measured at 100 (from
+    3 spacings inside each wave): at most 3.6% above ``u*``, standard deviation 2.2% of it;
+    with Morris & Monaghan's switch 5.7% and 3.1% (``experiments/tube_viscosity.json``). Each
+    excess held about 10% above its measured value (3.6% -> 4.0%, 2.2% -> 2.4%)."""
+    scene, result = sod
+    top, spread = plateau_velocity(result.state, scene)
+    print(f"plateau velocity: max {top:.4f} u*, std {spread:.4f} u*")
+    assert top <= 1.040 and spread <= 0.024
 
 
 def test_sod_conserves_mass_and_energy(sod):
@@ -51,7 +62,7 @@ def test_sod_conserves_mass_and_energy(sod):
 
 def test_sod_l1_density_converges_up_to_the_default_resolution(sod):
     """L1(rho) falls from 25 to 50 to 100 particles along the tube, with a fitted log-log order
-    of at least 0.75 (measured 0.02327 / 0.01325 / 0.007225, order 0.84)."""
+    of at least 0.80 (measured 0.02327 / 0.01336 / 0.006875, order 0.88)."""
     scene100, result100 = sod
     l1 = {}
     for res in (25, 50):
@@ -62,19 +73,20 @@ def test_sod_l1_density_converges_up_to_the_default_resolution(sod):
     res = np.array(sorted(l1))
     err = np.array([l1[r] for r in res])
     assert np.all(np.diff(err) < 0)
-    # measured 0.02327 and 0.01325 at 25 and 50: each held 10% above
-    assert l1[25] <= 0.0256 and l1[50] <= 0.0146
+    # measured 0.02327 and 0.01336 at 25 and 50: each held 10% above
+    assert l1[25] <= 0.0256 and l1[50] <= 0.0147
     order = np.polyfit(np.log(1.0 / res), np.log(err), 1)[0]  # err ~ l0^order
-    assert order >= 0.75, order  # measured 0.84
+    assert order >= 0.80, order  # measured 0.88
 
 
 @pytest.mark.slow
 def test_sod_keeps_converging_above_the_default_resolution(sod):
-    """At 200 particles along the tube (about 25 s): L1(rho) 0.004345 against 0.007225 at 100
-    (order 0.73; 0.0028 at 400 in ``experiments/shock_tubes.json``), held 10% above; L1(u)
-    and L1(P) fall too (0.02222 -> 0.01539, 0.00957 -> 0.00573); the gas stays on its
-    lattice (largest transverse speed 5e-14 / 2e-11 of ``u*``, held to 1e-9); the worst
-    pressure within 3 spacings of the contact 14.5% / 14.2% off ``p*``, held at 16%."""
+    """At 200 particles along the tube (about 25 s): L1(rho) 0.003797 against 0.006875 at 100
+    (order 0.86; 0.0022 at 400 in ``experiments/shock_tubes.json``), held 10% above; L1(u)
+    and L1(P) fall alike (0.02185 -> 0.01258, 0.00910 -> 0.00499), each by at least a
+    third; the gas stays on its lattice (largest transverse speed 4e-14 / 1.4e-11 of ``u*``,
+    held to 1e-9); the worst pressure within 3 spacings of the contact 14.5% / 14.3% off
+    ``p*``, held at 16%."""
     runs = {100: sod}
     sc = m.scenes.shock_tube(resolution=200)
     runs[200] = (sc, m.simulate(sc, 0.2))
@@ -87,23 +99,26 @@ def test_sod_keeps_converging_above_the_default_resolution(sod):
         out[n] = (err["l1_density"], err["l1_velocity"], err["l1_pressure"], vy)
         out[n] += (contact_pressure_error(st, scene),)
     print("Sod (L1 rho, u, P, transverse / u*, contact):", out)
-    assert out[200][0] <= 0.0048
-    for k in (0, 1, 2):
-        assert out[200][k] < 0.85 * out[100][k]
+    assert out[200][0] <= 0.0042
+    for k in (0, 1, 2):  # measured ratios 0.55 / 0.58 / 0.55
+        assert out[200][k] < (2 / 3) * out[100][k]
     assert out[100][3] <= 1e-9 and out[200][3] <= 1e-9
     assert out[100][4] <= 0.16 and out[200][4] <= 0.16
 
 
 @pytest.mark.long
 def test_the_mps_scheme_is_one_option_away():
-    """``kernel="mps", smoothing=0, count_above=0, conductivity=True``: the MPS weight at
-    3.5 l0 from the sharp jump with Price's conductivity. Sod at 50: L1(rho) 0.0172 (held 10%
-    above), its contact 80% off ``p*`` at 100 (``experiments/counted_density.json``)."""
-    sc = m.scenes.shock_tube(
-        resolution=50, kernel="mps", smoothing=0.0, count_above=0.0, conductivity=True
+    """``shock_tube(**MPS_GAS)``: the MPS weight at 3.5 l0 from the sharp jump with Price's
+    conductivity and Morris & Monaghan's switch. Sod at 50: L1(rho) 0.0172 (held 10% above),
+    its contact 80% off ``p*`` at 100 (``experiments/counted_density.json``)."""
+    assert dict(m.scenes.MPS_GAS) == dict(
+        kernel="mps", smoothing=0.0, count_above=0.0, conductivity=True, switch="morris_monaghan"
     )
+    sc = m.scenes.shock_tube(resolution=50, **m.scenes.MPS_GAS)
     assert sc.config.material == m.effects.IdealGas()
     assert any(isinstance(e, m.effects.ArtificialConductivity) for e in sc.config.effects)
+    av = next(e for e in sc.config.effects if isinstance(e, m.effects.ArtificialViscosity))
+    assert av.switch == m.effects.MorrisMonaghan()
     l1 = shock_tube_errors(m.simulate(sc, 0.2).state, sc)["l1_density"]
     print("MPS weight, sharp, conductivity, at 50:", l1)
     assert l1 <= 0.019
@@ -135,7 +150,7 @@ def test_the_start_blends_density_pressure_and_a_converging_velocity():
 @pytest.mark.long
 def test_sod_contact_from_a_start_smoothed_over_two_spacings():
     """Blended over two spacings, Sod's contact meets the 5% aim at the cost of a wider
-    contact. Measured at 100 / 200: L1(rho) 0.01076 / 0.00599, held 10% above; the worst
+    contact. Measured at 100 / 200: L1(rho) 0.01023 / 0.00542, held 10% above; the worst
     pressure within 3 spacings of the contact 5.3% / 4.9% of ``p*``, held 1.5x; the transverse
     speed at round-off."""
     out = {}
@@ -149,7 +164,7 @@ def test_sod_contact_from_a_start_smoothed_over_two_spacings():
             float(np.abs(np.asarray(st.velocity)[fluid, 1]).max()),
         )
     print("smoothing 2 (L1, contact, transverse):", out)
-    assert out[100][0] <= 0.0118 and out[200][0] <= 0.0066
+    assert out[100][0] <= 0.0113 and out[200][0] <= 0.0060
     assert out[200][0] < out[100][0]
     assert out[100][1] <= 0.080 and out[200][1] <= 0.074
     assert out[100][2] <= 1e-9 and out[200][2] <= 1e-9
@@ -206,10 +221,11 @@ def test_hard_case_stays_stable(name):
 
 
 def test_contact_and_preheating_measures_find_what_was_put_there():
-    """``contact_pressure_error`` and ``preheating_extent`` on Sod's exact solution sampled at
-    the lattice (0 and 0), then with one particle's pressure raised 10% next to the contact
-    and one particle heated 0.05 beyond the shock."""
-    from mpsas_jax.validation import contact_pressure_error, preheating_extent
+    """``contact_pressure_error``, ``preheating_extent`` and ``plateau_velocity`` on Sod's
+    exact solution sampled at the lattice (0, 0 and ``(1, 0)``), then with one particle's
+    pressure raised 10% next to the contact, one particle heated 0.05 beyond the shock and
+    one particle between contact and shock 5% faster than ``u*``."""
+    from mpsas_jax.validation import preheating_extent
 
     scene = m.scenes.shock_tube()
     prob, st = scene.reference, scene.state
@@ -232,3 +248,21 @@ def test_contact_and_preheating_measures_find_what_was_put_there():
     bad = exact.replace(pressure=p2, energy=e2)
     assert contact_pressure_error(bad, scene) == pytest.approx(0.1, rel=1e-9)
     assert preheating_extent(bad, scene) == pytest.approx(0.05, rel=1e-9)
+    # the plateau between contact and shock moves at u* exactly; one particle 5% faster there
+    u = np.zeros_like(pos)
+    u[:, 0] = riemann.sample(prob, x, 0.2)[1]
+    exact = exact.replace(velocity=u)
+    assert plateau_velocity(exact, scene) == pytest.approx((1.0, 0.0), abs=1e-12)
+    mid = 0.5 * (waves["contact"] + waves["right_shock"])
+    j = int(np.argmin(np.abs(x - mid)))
+    u[j, 0] *= 1.05
+    top, spread = plateau_velocity(exact.replace(velocity=u), scene)
+    assert top == pytest.approx(1.05, rel=1e-12) and 0 < spread < 0.05
+    with pytest.raises(ValueError, match="no right-moving shock"):
+        plateau_velocity(*_einfeldt_start())
+
+
+def _einfeldt_start():
+    """Einfeldt 123's start (two rarefactions, no shock) at t = 0.1, and its scene."""
+    scene = m.scenes.shock_tube_for("einfeldt_123", 20)
+    return scene.state.replace(time=np.asarray(0.1)), scene

@@ -65,6 +65,15 @@ def test_morris_monaghan_stays_well_below_alpha_max_at_a_moderate_shock():
 
 def test_switch_argument_is_checked():
     assert isinstance(m.effects.ArtificialViscosity().switch, m.effects.MorrisMonaghan)
+    # the shock tube's own default is Cullen & Dehnen's; the other one is an option away
+    for name, kind in (("cullen_dehnen", m.effects.CullenDehnen), (None, m.effects.CullenDehnen),
+                       ("morris_monaghan", m.effects.MorrisMonaghan)):  # fmt: skip
+        options = {} if name is None else dict(switch=name)
+        sc = m.scenes.shock_tube(resolution=20, **options)
+        av = next(e for e in sc.config.effects if isinstance(e, m.effects.ArtificialViscosity))
+        assert isinstance(av.switch, kind) and sc.options["switch"] == (name or "cullen_dehnen")
+    with pytest.raises(ValueError, match="switch must be one of"):
+        m.scenes.shock_tube(resolution=20, switch="cd")
     assert m.effects.ArtificialViscosity(switch=False).switch is None
     with pytest.raises(TypeError, match="CullenDehnen"):
         m.effects.ArtificialViscosity(switch="cullen")

@@ -17,17 +17,23 @@ from ..riemann import RiemannProblem
 from ..state import FLUID, WALL, Params
 from .base import Scene, check_flag, duct_lattice, make_state, strip_lattice
 
-__all__ = ["shock_tube", "shock_tube_for", "GAS_KERNELS", "gas_material", "MPS_GAS"]
+__all__ = ["shock_tube", "shock_tube_for", "GAS_KERNELS", "GAS_SWITCHES", "gas_material", "MPS_GAS"]
 
 #: the gas kernels a scene may use (``kernel=``): the weight and its radius in ``l0``
 GAS_KERNELS = {"mps": (MPSWeight(), 3.5), "wendland": (WendlandWeight(), 3.0)}
 
+#: the artificial-viscosity switches a tube may use (``switch=``)
+GAS_SWITCHES = types.MappingProxyType(
+    {"cullen_dehnen": fx.CullenDehnen(), "morris_monaghan": fx.MorrisMonaghan()}
+)
+
 
 #: the MPS scheme of the tube's gas, ``shock_tube(**MPS_GAS)``: the MPS weight at 3.5 l0 from a
-#: sharp start with Price's conductivity and the continuity density everywhere (Sod's L1(rho)
-#: 0.0112 / 0.0102 / 0.0083 at 100 / 200 / 400, against the default's 0.0072 / 0.0043 / 0.0028)
+#: sharp start with Price's conductivity, the continuity density everywhere and Morris &
+#: Monaghan's switch (Sod's L1(rho) 0.0112 / 0.0102 / 0.0083 at 100 / 200 / 400, against the
+#: default's 0.0069 / 0.0038 / 0.0022)
 MPS_GAS = types.MappingProxyType(
-    dict(kernel="mps", smoothing=0.0, count_above=0.0, conductivity=True)
+    dict(kernel="mps", smoothing=0.0, count_above=0.0, conductivity=True, switch="morris_monaghan")
 )
 
 
@@ -64,22 +70,23 @@ def shock_tube(
     dim: int = 2,
     count_above: float | None = None,
     conductivity: bool = False,
+    switch: str = "cullen_dehnen",
 ) -> Scene:
     """A Riemann problem as a 2D particle strip or a 3D duct (defaults: Sod 1978).
 
     Particles sit on a hexagonal lattice (rows ``dy = dx sqrt(3)/2`` apart, odd rows shifted
     ``dx/2``), ``dx = (x_max - x_min)/resolution``, equal on both sides, mass ``m = rho dx dy``
     and kernel unit ``l0 = sqrt(dx dy)`` (``docs/method.md``). The strip is ``rows`` particles
-    high and periodic across; on a square lattice the pairwise pressure force shears the gas
-    away and carries sound 4% fast (``tests/test_acoustics.py``).
+    high and periodic across.
     Each end is a block of ``wall_layers`` layers of gas particles holding that side's
     initial density and moving at its velocity: a closed wall when the side is at rest, a
     piston that sends no wave otherwise (Einfeldt 123 and Toro 5 are then the infinite-tube
     problem until a wave reaches an end).
 
     The default scheme is the Wendland weight at 3.0 l0, a start smoothed over one spacing, the
-    density counted through shocks of pressure ratio above 20 and no artificial conductivity:
-    Sod's L1(rho) is 0.0072 / 0.0043 / 0.0028 at 100 / 200 / 400 particles along the tube, and
+    density counted through shocks of pressure ratio above 20, Cullen & Dehnen's switch and no
+    artificial conductivity:
+    Sod's L1(rho) is 0.0069 / 0.0038 / 0.0022 at 100 / 200 / 400 particles along the tube, and
     every shock tube of ``data/riemann_problems.csv`` converges (``docs/validation.md``). The
     MPS scheme is ``shock_tube(**MPS_GAS)``.
 
@@ -91,7 +98,8 @@ def shock_tube(
       resolution: particles along the tube (> 0).
       rows: particles across the strip (even for the hexagonal lattice; the strip must be at
         least twice the interaction radius high, since it is periodic across).
-      hexagonal: hexagonal (default) or square lattice.
+      hexagonal: hexagonal (default) or square lattice (on which the pairwise pressure force
+        shears the gas away and carries sound 4% fast, ``tests/test_acoustics.py``).
       t_end: end time (default 0.2, the Sod convention).
       heat_conduction: add the ``HeatConduction`` effect.
       kernel: the gas's kernel, ``"wendland"`` (default: the Wendland weight at 3.0 l0) or
@@ -101,9 +109,7 @@ def shock_tube(
         of ``rho`` and ``P``, and of ``u`` where the jump converges (``u_L > u_R``); a
         diverging velocity jump (two rarefactions, continuous for ``t > 0``) stays sharp. A
         contact keeps the error its particles get next to a sharp jump (Puri & Ramachandran
-        2014, arXiv:1311.2167): for Sod, 58-61% of ``p*`` from a sharp start, 14% with
-        ``s = 1`` and 5% with ``s = 2``, which costs Toro 1 a wider contact
-        (``docs/validation.md``).
+        2014): for Sod 58-61% of ``p*`` sharp, 14% at ``s = 1``, 5% at ``s = 2``.
       dim: 2 (default) or 3: a square duct periodic across ``y`` and ``z`` on the face-centred
         cubic lattice, its nearest neighbours about ``dx`` apart: ``round(sqrt(2) resolution)``
         planes ``h`` along the tube, ``rows`` planes across each way (even), ``l0 = 2^(1/3) h``
@@ -112,24 +118,23 @@ def shock_tube(
         gas is compressing, the density follows the kernel count instead of the continuity
         equation (:meth:`~mpsas_jax.effects.IdealGas.counted_density`; 0: never). Default:
         20 with the Wendland weight, whose blast waves' errors then fall with resolution
-        (``experiments/counted_density.json``), and 0 with the MPS weight, which it hurts.
-      conductivity: add Price's ``ArtificialConductivity`` (default False). With the
-        smoothed start it hardly changes Sod's contact (6% against 5% with ``s = 2``) and
-        it costs the blast waves most of the count's gain (Toro 3 at 100: 0.348 against
-        0.218), so the default scheme leaves it out.
+        (``counted_density.json``), and 0 with the MPS weight, which it hurts.
+      conductivity: add Price's ``ArtificialConductivity`` (default False). It hardly
+        changes Sod's contact and costs the blast waves most of the count's gain, so the
+        default scheme leaves it out (``docs/limitations.md``).
+      switch: the artificial viscosity's switch (:data:`GAS_SWITCHES`): ``"cullen_dehnen"``
+        (default; :class:`~mpsas_jax.effects.CullenDehnen`) or ``"morris_monaghan"``. With
+        the Wendland weight Cullen & Dehnen's switch damps the velocity's ringing behind
+        Sod's shock (3.6% above ``u*`` at 100 against 5.7%) and Sod's L1(rho) falls at
+        order 0.84 over 100-400 (0.70 with Morris & Monaghan's).
     """
     prob = RiemannProblem(
-        left=tuple(left),
-        right=tuple(right),
-        gamma=float(gamma),
-        x0=float(x0),
-        x_range=tuple(x_range),
-        t_end=float(0.2 if t_end is None else t_end),
-        name=name,
-    )
+        left=tuple(left), right=tuple(right), gamma=float(gamma), x0=float(x0),
+        x_range=tuple(x_range), t_end=float(0.2 if t_end is None else t_end), name=name,
+    )  # fmt: skip
     hexagonal = _check_tube(prob, resolution, rows, hexagonal, smoothing, dim)
     geo = _TubeGeometry.of(prob, resolution, rows, hexagonal, wall_layers, dim)
-    effects = _tube_effects(kernel, count_above, conductivity, heat_conduction)
+    effects = _tube_effects(kernel, count_above, conductivity, heat_conduction, switch)
     config = Config(dim=dim, l0=geo.l0, effects=effects, cfl=0.25, dt_max=1.0)
     check_memory(geo.count, config, what=f"shock_tube(resolution={resolution}, dim={dim})")
     # the lattice only after the memory check: a too-fine request must fail before allocating
@@ -144,17 +149,23 @@ def shock_tube(
         t_end=prob.t_end,
         reference=prob,
         options=_tube_options(prob, resolution, rows, hexagonal, kernel, smoothing, dim)
-        | dict(count_above=effects[0].count_above, conductivity=bool(conductivity)),
+        | dict(count_above=effects[0].count_above, conductivity=bool(conductivity), switch=switch),
     )
 
 
-def _tube_effects(kernel, count_above, conductivity, heat_conduction) -> tuple:
-    """The tube's terms: the gas, artificial viscosity, the conductivity if asked, the end
-    walls and Fourier conduction if asked. ``count_above=None``: 20 with the Wendland weight,
-    0 with the MPS weight."""
+def _tube_effects(kernel, count_above, conductivity, heat_conduction, switch) -> tuple:
+    """The tube's terms: the gas, artificial viscosity with the named switch, the conductivity
+    if asked, the end walls and Fourier conduction if asked. ``count_above=None``: 20 with
+    the Wendland weight, 0 with the MPS weight."""
     if count_above is None:
         count_above = 20.0 if kernel == "wendland" else 0.0
-    effects = [gas_material(kernel, count_above), fx.ArtificialViscosity()]
+    if not (isinstance(switch, str) and switch in GAS_SWITCHES):
+        raise ValueError(
+            f"switch must be one of {sorted(GAS_SWITCHES)}, got {switch!r} (on the command "
+            "line: --set switch=morris_monaghan)"
+        )
+    av = fx.ArtificialViscosity(switch=GAS_SWITCHES[switch])
+    effects = [gas_material(kernel, count_above), av]
     if check_flag("conductivity", conductivity):
         effects.append(fx.ArtificialConductivity())
     effects.append(fx.Walls())
