@@ -14,7 +14,7 @@ shock's travel). Every row records its wall time (compile included). Writes
 ``experiments/tube_viscosity.json`` and ``.png`` (about 15 minutes on a 2-core CPU,
 float64)::
 
-    python experiments/tube_viscosity.py
+    python experiments/tube_viscosity.py [--plot-only]
 """
 
 from __future__ import annotations
@@ -110,13 +110,14 @@ def plot(out):
             axes[1].bar(4 * k + 0.7 * i / len(labels), rows[name, 50]["l1_density"] / ref,
                         width=0.7 / len(labels), color=f"C{i}", label=label if k == 0 else None)  # fmt: skip
     axes[0].set(xticks=range(len(labels)), title="Sod at 100: largest u behind the shock / u* - 1")
-    axes[0].set_xticklabels(labels, rotation=20, fontsize=7)
+    axes[0].set_xticklabels(labels, rotation=30, ha="right", fontsize=7)
     axes[1].set(
         xticks=[0.35, 4.35, 8.35], title="L1(rho) at 50 over that with the package constants"
     )
     axes[1].set_xticklabels(["Toro 1", "Toro 3", "Toro 4"])
     axes[1].axhline(1.0, color="k", lw=0.8)
-    axes[1].legend(fontsize=7)
+    axes[1].set_ylim(0.0, 2.6)  # room for the legend above the bars
+    axes[1].legend(fontsize=6, loc="upper left")
     for i, label in enumerate(labels):
         sod = sorted((r["resolution"], r["l1_density"]) for r in out["settings"][label]
                      if r["problem"] == "sod")  # fmt: skip
@@ -130,6 +131,8 @@ def plot(out):
 
 
 def main():
+    if "--plot-only" in sys.argv[1:]:  # redraw the figure from the JSON
+        return plot(json.loads((HERE / "tube_viscosity.json").read_text()))
     out = dict(machine=machine(), tuned=TUNED, settings={})
     for label, (changes, options) in SETTINGS.items():
         cases = BASE + (MORE if label in FULL else [])
