@@ -142,6 +142,12 @@ def _tube_mask(state, scene):
     return (np.asarray(state.kind) == FLUID) & (x >= lo) & (x <= hi)
 
 
+def _tube_dx(scene) -> float:
+    """The tube's lattice spacing along it, ``(x_max - x_min)/resolution``."""
+    lo, hi = scene.reference.x_range
+    return (hi - lo) / scene.options["resolution"]
+
+
 def _tube_fluid(state, scene):
     """Positions, specific energies and pressures of the gas inside the tube's range."""
     fluid = _tube_mask(state, scene)
@@ -156,7 +162,7 @@ def contact_pressure_error(state, scene, spacings: float = 3.0) -> float:
     prob = scene.reference
     t = float(np.asarray(state.time))
     x, _, p = _tube_fluid(state, scene)
-    dx = (prob.x_range[1] - prob.x_range[0]) / scene.options["resolution"]
+    dx = _tube_dx(scene)
     near = np.abs(x - wave_positions(prob, t)["contact"]) <= spacings * dx
     p_star = prob.star()[0]
     return float(np.max(np.abs(p[near] - p_star)) / p_star) if near.any() else float("nan")
@@ -178,7 +184,7 @@ def plateau_velocity(state, scene, spacings: float = 3.0) -> tuple[float, float]
             f"plateau_velocity measures the ringing relative to u* > 0; {prob.name!r} has "
             f"u* = {u_star:g}: compare its velocity with riemann.sample instead"
         )
-    dx = (prob.x_range[1] - prob.x_range[0]) / scene.options["resolution"]
+    dx = _tube_dx(scene)
     fluid = _tube_mask(state, scene)
     x = np.asarray(state.position)[fluid, 0]
     u = np.asarray(state.velocity)[fluid, 0]
