@@ -6,7 +6,8 @@ Morris & Monaghan's switch, the constants tuned on Sod by ``tune_artificial_visc
 default`` (read from its JSON), Morris & Monaghan's switch with the constants tuned for it
 (``_default_mm.json``), ``alpha_max = 2`` with ``beta`` kept (a setting between the package's
 and the tuned ones), the package's tube with Price's conductivity, and the MPS scheme
-(``scenes.MPS_GAS``) for comparison. For each: Sod at 100 particles (L1(rho), the velocity between contact and
+(``scenes.MPS_GAS``) for comparison. Every setting but the MPS scheme keeps the tube's
+particle shift. For each: Sod at 100 particles (L1(rho), the velocity between contact and
 shock over ``u*`` (``validation.plateau_velocity``): largest and standard deviation, the
 contact's worst pressure), Toro 1, 3 and 4 at 50. For the first four also Sod at 200 and
 400, Toro 1, 3, 4 and 5 at 100, Toro 5 at 50 and LeBlanc at 50 (its pre-heating over the

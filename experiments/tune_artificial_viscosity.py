@@ -5,14 +5,16 @@ The loss is the L1 density error of Sod at t = 0.2 against the exact Riemann sol
 ``jax.grad`` through ``mpsas_jax.simulate`` (the pure rollout; the CG pressure solves are
 differentiated through their adjoint). The parameters are every dissipation constant the gas
 scheme has: Monaghan's ``alpha`` (``av_alpha``, the switch's ``alpha_max``) and ``beta``, the
-switch's floor ``alpha_min`` and decay rate, and Price's conductivity ``alpha_u``
-(``av_conductivity``), optimised in log space (they stay positive). The start is the published,
-untuned set: Monaghan (1992) ``alpha = 1, beta = 2``, Morris & Monaghan (1997) ``alpha_min =
-0.1``, decay 0.2, Price (2008) ``alpha_u = 1``. ``--switch`` picks the switch the whole study
+switch's floor ``alpha_min`` and decay rate, Price's conductivity ``alpha_u``
+(``av_conductivity``) and the particle shift's coefficient (``shift_coefficient``), optimised
+in log space (they stay positive). The start is the published, untuned set: Monaghan (1992)
+``alpha = 1, beta = 2``, Morris & Monaghan (1997) ``alpha_min = 0.1``, decay 0.2, Price
+(2008) ``alpha_u = 1``, and the package's shift coefficient 0.5. ``--switch`` picks the switch the whole study
 uses (Cullen & Dehnen 2010, the shock tube's default, or Morris & Monaghan 1997), ``--kernel`` the
 gas's weight (``mps``: the MPS scheme, from a sharp start and without the count) and
 ``--conductivity`` adds Price's conductivity (the default tube has none, so its study tunes
-the four viscosity constants).
+the four viscosity constants and the shift's coefficient); ``--no-shifting`` takes the shift out
+(``_noshift.json`` is that study, with ``--tag noshift``).
 
 Tuning runs at ``--tune-resolution`` particles along the tube with adaptive steps, whose
 gradient is the derivative of the run (the step size is differentiated too); ``--fixed-steps``
@@ -25,7 +27,7 @@ Writes ``experiments/tune_artificial_viscosity[_TAG].json`` and ``.png`` (loss c
 paths, the held-out blast's profile). About 15 minutes on a 2-core CPU (float64)::
 
     python experiments/tune_artificial_viscosity.py [--iterations 15] [--tune-resolution 100]
-        [--switch morris-monaghan] [--kernel mps] [--conductivity] [--tag mm]
+        [--switch morris-monaghan] [--kernel mps] [--conductivity] [--no-shifting] [--tag mm]
 """
 
 from __future__ import annotations
@@ -57,9 +59,10 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from blasts import machine  # noqa: E402  (the same record of the machine)
 
-#: every dissipation constant a gas scheme may have; a study tunes those its scene carries (the
-#: default tube has no conductivity: ``--conductivity`` adds it)
-TUNED = ("av_alpha", "av_beta", "av_alpha_min", "av_decay", "av_conductivity")
+#: every dissipation constant a gas scheme may have, and the particle shift's coefficient; a
+#: study tunes those its scene carries (the default tube has no conductivity:
+#: ``--conductivity`` adds it; the MPS scheme has no shift)
+TUNED = ("av_alpha", "av_beta", "av_alpha_min", "av_decay", "av_conductivity", "shift_coefficient")
 # The published, untuned constants: Monaghan (1992), Morris & Monaghan (1997), Price (2008).
 START = {
     "av_alpha": 1.0,
@@ -67,6 +70,7 @@ START = {
     "av_alpha_min": 0.1,
     "av_decay": 0.2,
     "av_conductivity": 1.0,
+    "shift_coefficient": 0.5,  # the package's (no published value: the shift is this code's)
 }
 #: the command line's switch names -> ``shock_tube(switch=...)``
 SWITCHES = {"morris-monaghan": "morris_monaghan", "cullen-dehnen": "cullen_dehnen"}
@@ -78,11 +82,13 @@ def tuned_names(params):
     return tuple(k for k in TUNED if k in params.names())
 
 
-def scene_for(name, resolution, switch, kernel, conductivity=False):
+def scene_for(name, resolution, switch, kernel, conductivity=False, shifting=True):
     """The standard shock tube with the study's switch (and weight, if named)."""
     options = {} if kernel is None else dict(kernel=kernel)
-    if kernel == "mps":  # the MPS scheme: its weight from a sharp start, no count
+    if kernel == "mps":  # the MPS scheme: its weight from a sharp start, no count, no shift
         options = dict(m.scenes.MPS_GAS)
+    else:
+        options.update(shifting=shifting)
     options.update(conductivity=conductivity, switch=SWITCHES[switch])
     return m.scenes.shock_tube_for(name, resolution, **options)
 
@@ -136,14 +142,14 @@ def tune(scene, p0, iterations, learning_rate):
     return best[0], with_theta(p0, best[1]).astype(np.float64), history
 
 
-def check(switch, kernel, conductivity, p0, tuned):
+def check(switch, kernel, conductivity, p0, tuned, shifting=True):
     """Host runs before and after at each check resolution: L1 errors and the gain."""
     checks, runs = {}, {}
     for name in ("sod",) + HELD_OUT:
         for n in CHECK_RESOLUTIONS:
             row = {}
             for label, params in (("before", p0), ("after", tuned)):
-                sc = scene_for(name, n, switch, kernel, conductivity)
+                sc = scene_for(name, n, switch, kernel, conductivity, shifting)
                 r = m.simulate(sc, sc.t_end, params=params, progress=False)
                 e = shock_tube_errors(r.state, sc)
                 row[label] = {k: e[k] for k in ("l1_density", "l1_velocity", "l1_pressure")}
@@ -199,6 +205,7 @@ def main():
     ap.add_argument("--switch", choices=sorted(SWITCHES), default="cullen-dehnen")
     ap.add_argument("--kernel", choices=sorted(GAS_KERNELS), default=None)
     ap.add_argument("--conductivity", action="store_true", help="add Price's conductivity")
+    ap.add_argument("--no-shifting", action="store_true", help="the tube without particle shifting")
     ap.add_argument("--tag", default="", help="suffix of the output file names")
     ap.add_argument(
         "--fixed-steps",
@@ -208,19 +215,23 @@ def main():
     )
     args = ap.parse_args()
     stem = "tune_artificial_viscosity" + (f"_{args.tag}" if args.tag else "")
-    sc = scene_for("sod", args.tune_resolution, args.switch, args.kernel, args.conductivity)
+    shifting = not args.no_shifting
+    sc = scene_for(
+        "sod", args.tune_resolution, args.switch, args.kernel, args.conductivity, shifting
+    )
     adaptive_steps = m.simulate(sc, sc.t_end, progress=False).stats["steps"]
     if args.fixed_steps:
         dt = sc.t_end / adaptive_steps
         sc = sc.replace(config=sc.config.replace(fixed_dt=True, dt_max=dt, force_cfl=0.0))
     p0 = sc.params.replace(**{k: START[k] for k in tuned_names(sc.params)}).astype(np.float64)
     best_loss, tuned, history = tune(sc, p0, args.iterations, args.learning_rate)
-    checks, runs = check(args.switch, args.kernel, args.conductivity, p0, tuned)
+    checks, runs = check(args.switch, args.kernel, args.conductivity, p0, tuned, shifting)
     out = dict(
         machine=machine(),
         switch=args.switch,
         kernel=sc.options["kernel"],
         conductivity=args.conductivity,
+        shifting=bool(sc.options.get("shifting", False)),
         tune_problem="sod",
         tune_resolution=args.tune_resolution,
         tune_steps=f"fixed, {adaptive_steps} steps" if args.fixed_steps else "adaptive",

@@ -134,6 +134,8 @@ class Config:
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
             raise ValueError(f"Config.effects lists {dup} more than once")
+        for e in self.effects:
+            e.validate(self)
 
     @property
     def pressure_preconditioner(self):

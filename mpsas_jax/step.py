@@ -15,7 +15,8 @@ next an immutable :class:`Context` with its results:
 5. correction ``material.correct`` (``u* - dt grad p^{n+1}``; the gas applies its conservative
    pressure force instead), then ``effect.after_correction``;
 6. ``effect.heating`` with the mid-step velocity, ``material.finish`` (density, pressure,
-   energy), ``x^{n+1} = x^n + dt u^{n+1}``, then ``effect.update_state``.
+   energy), ``x^{n+1} = x^n + dt u^{n+1} + sum(effect.displacement)``, then
+   ``effect.update_state``.
 
 Each effect's contribution is wrapped in ``jax.named_scope(<EffectName>)`` so profiles and
 lowered HLO are readable; an effect not in ``Config.effects`` is never traced.
@@ -323,7 +324,8 @@ def _correct(ctx, p_new, dirichlet, active):
 
 def _advance(ctx, domain, p_new):
     """The new state: the effects' heating, ``material.finish`` (density, pressure, energy),
-    ``x^{n+1} = x^n + dt u^{n+1}``, then the effects' ``update_state``."""
+    ``x^{n+1} = x^n + dt u^{n+1}`` plus the effects' ``displacement``, then the effects'
+    ``update_state``."""
     config, material, state, dt, u_new = (
         ctx.config,
         ctx.config.material,
@@ -337,8 +339,12 @@ def _advance(ctx, domain, p_new):
             heat.append(e.heating(ctx))
     with jax.named_scope(type(material).__name__):
         rho_new, pressure, energy = material.finish(ctx, p_new, _sum(heat, ctx.p))
+    shifts = []
+    for e in config.effects:
+        with jax.named_scope(type(e).__name__):
+            shifts.append(e.displacement(ctx))
     new = state.replace(
-        position=domain.wrap(state.position + dt * u_new),
+        position=domain.wrap(state.position + dt * u_new + _sum(shifts, u_new)),
         velocity=u_new,
         density=rho_new,
         pressure=pressure,

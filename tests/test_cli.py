@@ -158,7 +158,7 @@ def test_the_main_job_runs(tmp_path):
 def test_final_npz_gives_the_sod_error_directly(tmp_path):
     """``mpsas run shock_tube --set resolution=50``'s final.npz fed straight into the exact
     solution (no shift, no package helper) gives the documented L1(rho) of Sod at 50
-    particles along the tube (0.01336; the default resolution's 0.00687 is checked in
+    particles along the tube (0.01420; the default resolution's 0.00743 is checked in
     tests/test_shock_tube.py)."""
     from mpsas_jax.io import load_state
     from mpsas_jax.riemann import RiemannProblem, sample
@@ -174,9 +174,9 @@ def test_final_npz_gives_the_sod_error_directly(tmp_path):
     )[0]
     l1 = float(np.mean(np.abs(np.asarray(st.density)[fluid] - rho_exact)))
     print(f"L1(rho) from final.npz {l1:.5f}")
-    # measured 0.013357 (as the package's own run at 50); 3% above it catches a slip well below
+    # measured 0.014196 (as the package's own run at 50); 3% above it catches a slip well below
     # the 20% the net is for
-    assert l1 <= 0.01376
+    assert l1 <= 0.01462
     assert json.loads((out / "summary.json").read_text())["errors"]["l1_density"] == pytest.approx(
         l1
     )
@@ -289,11 +289,13 @@ def test_projection_options_from_the_command_line(tmp_path):
 
 
 def test_switch_from_the_command_line(tmp_path):
-    """``--set switch=morris_monaghan`` reaches the shock tube and its summary; an unknown
-    switch is bad input (exit 2)."""
+    """``--set switch=morris_monaghan`` and ``--set shifting=false`` reach the shock tube and
+    its summary; an unknown switch is bad input (exit 2)."""
     out = tmp_path / "mm"
     argv = ["run", "shock_tube", "--set", "resolution=25", "--set", "switch=morris_monaghan"]
+    argv += ["--set", "shifting=false"]
     assert main([*argv, "--t-end", "0.01", "--frames", "1", "--out", str(out)]) == 0
-    assert json.loads((out / "summary.json").read_text())["options"]["switch"] == "morris_monaghan"
+    options = json.loads((out / "summary.json").read_text())["options"]
+    assert options["switch"] == "morris_monaghan" and options["shifting"] is False
     bad = ["run", "shock_tube", "--set", "switch=balsara", "--t-end", "0.01"]
     assert main([*bad, "--out", str(tmp_path / "bad")]) == 2

@@ -165,7 +165,7 @@ def test_toro3_and_toro4_errors_fall_with_the_counted_density():
     particles with the continuity density (0.388 -> 0.459 and 0.401 -> 0.402 from a sharp
     start, ``experiments/gas_kernels.json``); counted through their strong shocks, as the
     default tube does, they do. Measured with the default scheme at 50 / 100: Toro 3
-    0.358 / 0.197, Toro 4 0.383 / 0.198 (the MPS weight with conductivity: 0.437 / 0.335 and
+    0.356 / 0.197, Toro 4 0.381 / 0.198 (the MPS weight with conductivity: 0.437 / 0.335 and
     0.440 / 0.300); the 100-particle errors held 10% above, and each must fall by at least a
     third (measured 45% and 48%)."""
     out = {}

@@ -92,9 +92,9 @@ def test_adaptive_gas_gradient_is_the_derivative_of_the_run():
     """Sod (50 particles along the tube, adaptive steps: CFL, force limit and the split of the
     last steps) to t = 0.03: jax.grad of the density error with respect to alpha, beta and
     gamma (which enters the Helmholtz operator) agrees with central differences at h = 1e-4
-    and 5e-5 relative. Measured relative differences: alpha 6.7e-9 and 4.3e-9, beta 1.9e-9
-    and 2.6e-9, gamma 2.2e-6 (at h, where the difference quotient itself has not quite
-    converged: at h/2 it is 5.6e-7); held to 3.4e-6 (1.5x). With the step size frozen (the
+    and 5e-5 relative. Measured relative differences (particle shifting on, the default):
+    alpha 5.0e-9 and 2.5e-9, beta 3.7e-9 and 2.6e-8, gamma 1.1e-7 and 2.8e-8; held to 1.7e-7
+    (1.5x). With the step size frozen (the
     derivative of another run) alpha's gradient was 8% off and gamma's 4.4% at 100 particles.
     The CG tolerance is tight so that solver noise stays far below the differences."""
     sc = m.scenes.shock_tube(resolution=50)
@@ -112,7 +112,7 @@ def test_adaptive_gas_gradient_is_the_derivative_of_the_run():
     v0 = tuple(_value(sc.params, n) for n in names)
     ad = dict(zip(names, jax.grad(loss)(v0)))
     fd = _central_differences(sc, t_end, sc.params, names, 1e-4, err)
-    _check(ad, fd, 3.4e-6, "Sod")
+    _check(ad, fd, 1.7e-7, "Sod")
 
 
 LIQUID_STEPS = {"gravity": 5e-5, "viscosity": 1e-2, "sound_speed": 1e-4}
@@ -311,6 +311,17 @@ def test_an_unconverged_adjoint_solve_makes_the_gradient_nan():
     assert np.isnan(float(jax.grad(f)(1.0, 10.0)))
 
 
+def _full_sod(shifting):
+    """Sod at 50 particles to t = 0.2 in 100 fixed steps, its density error, and the params at
+    Monaghan's alpha = 1, beta = 2 with the switch constants 0.1, 0.2 (where the figures of the
+    tests below were measured)."""
+    sc = m.scenes.shock_tube(resolution=50, shifting=shifting)
+    cfg = sc.config.replace(fixed_dt=True, dt_max=0.2 / 100, force_cfl=0.0, cg_tol=1e-12)
+    sc = dataclasses.replace(sc, config=cfg)
+    p0 = sc.params.replace(av_alpha=1.0, av_beta=2.0, av_alpha_min=0.1, av_decay=0.2)
+    return sc, _density_error(sc, 0.2), p0
+
+
 @pytest.mark.long
 def test_gradient_over_a_full_sod_run_is_finite_and_informative():
     """Sod with 50 particles along the tube to t = 0.2, 100 fixed steps: back-propagating
@@ -329,14 +340,12 @@ def test_gradient_over_a_full_sod_run_is_finite_and_informative():
     difference over +-0.04 is 7.6% above AD; at 1e-5 it agrees with AD to 6e-8), and a
     straight line through it (Theil-Sen over 5 runs) is 6% off. The steps are fixed so that
     the runs take the same number of steps (an adaptive run's count moves with alpha).
+
+    The tube runs without particle shifting here: the shift's switch (the pressure span within
+    the kernel, which jumps when a neighbour of another pressure enters it) adds kinks of its
+    own, so that with it the local derivative is not the trend over +-0.04 (see the next test).
     """
-    sc = m.scenes.shock_tube(resolution=50)
-    cfg = sc.config.replace(fixed_dt=True, dt_max=0.2 / 100, force_cfl=0.0, cg_tol=1e-12)
-    sc = dataclasses.replace(sc, config=cfg)
-    err = _density_error(sc, 0.2)
-    # at Monaghan's alpha = 1, beta = 2 and the switch constants 0.1, 0.2, where the figures
-    # above were measured
-    p0 = sc.params.replace(av_alpha_min=0.1, av_decay=0.2)
+    sc, err, p0 = _full_sod(shifting=False)
 
     def loss(a, b):
         return err(m.simulate(sc, 0.2, params=p0.replace(av_alpha=a, av_beta=b)).state)
@@ -351,3 +360,23 @@ def test_gradient_over_a_full_sod_run_is_finite_and_informative():
     assert np.isfinite(ga) and np.isfinite(gb)
     assert abs(ga - fa) <= 0.008 * abs(fa)
     assert abs(gb - fb) <= 0.008 * abs(fb)
+
+
+@pytest.mark.long
+def test_gradient_over_a_full_sod_run_with_shifting_is_its_derivative():
+    """The default tube (particle shifting on), the run of the test above: jax.grad of the
+    density error with respect to alpha and beta agrees with central differences at h = 1e-5
+    and 5e-6 (measured relative differences: alpha 3.7e-8 and 4.9e-8, beta 1.0e-7 and
+    8.8e-8; held to 1.5e-7). Over +-0.04 the loss is rougher than without the shift: the slope
+    at the centre of a cubic through 9 runs is 6.91e-6 for alpha (the derivative: 5.20e-6) and
+    3.52e-6 for beta (3.03e-6). The switch turns the shift on and off as neighbours of another
+    pressure enter the kernel, so the derivative of the run is a local one
+    (``docs/differentiability.md``)."""
+    sc, err, p0 = _full_sod(shifting=True)
+
+    def loss(a, b):
+        return err(m.simulate(sc, 0.2, params=p0.replace(av_alpha=a, av_beta=b)).state)
+
+    ad = dict(zip(("av_alpha", "av_beta"), jax.grad(loss, argnums=(0, 1))(1.0, 2.0)))
+    fd = _central_differences(sc, 0.2, p0, ("av_alpha", "av_beta"), 1e-5, err)
+    _check(ad, fd, 1.5e-7, "full Sod, shifting")

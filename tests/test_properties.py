@@ -123,8 +123,8 @@ def test_strong_shock_reflection_at_a_closed_end_stays_in_the_tube():
 
 @pytest.mark.long  # about 25 s; float32 runs of every scene kind stay in the default run
 def test_float32_agrees_with_float64_on_sod():
-    """Default Sod at t = 0.2 in both precisions. Measured: mean |rho32 - rho64| 1.20e-5 over
-    the gas, L1(rho) 0.006880 (float32) and 0.006875 (float64): the gas stays on its lattice
+    """Default Sod at t = 0.2 in both precisions. Measured: mean |rho32 - rho64| 3.5e-6 over
+    the gas, L1(rho) 0.00743 in both precisions: the gas stays on its lattice
     in either precision. Bounds 1.5x the difference and 10% above each L1."""
     sc = m.scenes.shock_tube()
     r64 = m.simulate(sc, 0.2, dtype=np.float64)
@@ -134,8 +134,8 @@ def test_float32_agrees_with_float64_on_sod():
     e64 = shock_tube_errors(r64.state, sc)["l1_density"]
     e32 = shock_tube_errors(r32.state, sc)["l1_density"]
     print(f"mean |rho32 - rho64| = {d[fluid].mean():.2e}; L1 {e32:.5f} (f32) {e64:.5f} (f64)")
-    assert d[fluid].mean() < 1.8e-5
-    assert e64 <= 0.0076 and e32 <= 0.0076
+    assert d[fluid].mean() < 5.3e-6
+    assert e64 <= 0.0082 and e32 <= 0.0082
 
 
 if __name__ == "__main__":

@@ -21,33 +21,33 @@ def sod():
 
 def test_sod_accuracy(sod):
     """Default Sod at t = 0.2, positions straight from ``result.state`` into the exact
-    solution. Measured (float64): L1(rho) 0.006875, L1(u) 0.02185, L1(P) 0.009100, the shock
-    0.00252 left of the exact position (0.25 spacings), the contact 7.2e-5 from where the
+    solution. Measured (float64): L1(rho) 0.007432, L1(u) 0.01873, L1(P) 0.008435, the shock
+    0.00274 left of the exact position (0.27 spacings), the contact 7.0e-5 from where the
     blended start puts it (``validation.blend_shift``: 0.0071 left of the exact contact), and
-    an overshoot behind the shock of 3.8%. Each bound sits about 10% above its measured value
+    an overshoot behind the shock of 4.4%. Each bound sits about 10% above its measured value
     (the contact's, a difference of two particle positions, at 0.03 spacings), so a 20% slip
     fails."""
     scene, result = sod
     err = shock_tube_errors(result.state, scene)
     print({k: v for k, v in err.items() if k != "exact_waves"})
-    assert err["l1_density"] <= 0.0076
-    assert err["l1_velocity"] <= 0.0240
-    assert err["l1_pressure"] <= 0.0100
-    assert abs(err["right_shock_measured"] - 0.85043) <= 0.0028
+    assert err["l1_density"] <= 0.0082
+    assert err["l1_velocity"] <= 0.0206
+    assert err["l1_pressure"] <= 0.0093
+    assert abs(err["right_shock_measured"] - 0.85043) <= 0.0030
     assert abs(err["contact_error"]) <= 3e-4
-    assert err["overshoot"] <= 0.042
+    assert err["overshoot"] <= 0.049
     assert result.stats["cg_residual_max"] < 10 * scene.config.tolerance(np.float64)
 
 
 def test_sod_velocity_between_contact_and_shock(sod):
     """Between the contact and the shock the exact velocity is ``u*``. Measured at 100 (from
-    3 spacings inside each wave): at most 3.6% above ``u*``, standard deviation 2.2% of it;
-    with Morris & Monaghan's switch 5.7% and 3.1% (``experiments/tube_viscosity.json``). Each
-    excess held about 10% above its measured value (3.6% -> 4.0%, 2.2% -> 2.4%)."""
+    3 spacings inside each wave): at most 0.29% above ``u*``, standard deviation 1.0% of it;
+    without particle shifting 3.6% and 2.2% (``experiments/contact_shifting.json``). Each
+    excess held about 10% above its measured value (0.29% -> 0.32%, 1.0% -> 1.1%)."""
     scene, result = sod
     top, spread = plateau_velocity(result.state, scene)
     print(f"plateau velocity: max {top:.4f} u*, std {spread:.4f} u*")
-    assert top <= 1.040 and spread <= 0.024
+    assert top <= 1.0032 and spread <= 0.011
 
 
 def test_sod_conserves_mass_and_energy(sod):
@@ -56,13 +56,13 @@ def test_sod_conserves_mass_and_energy(sod):
     assert np.array_equal(np.asarray(result.state.mass), np.asarray(scene.state.mass))
     e0, e1 = total_energy(scene.state), total_energy(result.state)
     print(f"Sod energy change {e1 / e0 - 1:+.2e}")
-    # measured 2.6e-7 (the energy floor and the answering end blocks are the only leaks)
-    assert abs(e1 / e0 - 1) < 4e-7
+    # measured 1.8e-7 (the energy floor and the answering end blocks are the only leaks)
+    assert abs(e1 / e0 - 1) < 2.7e-7
 
 
 def test_sod_l1_density_converges_up_to_the_default_resolution(sod):
     """L1(rho) falls from 25 to 50 to 100 particles along the tube, with a fitted log-log order
-    of at least 0.80 (measured 0.02327 / 0.01336 / 0.006875, order 0.88)."""
+    of at least 0.75 (measured 0.02369 / 0.01420 / 0.007432, order 0.84)."""
     scene100, result100 = sod
     l1 = {}
     for res in (25, 50):
@@ -73,20 +73,20 @@ def test_sod_l1_density_converges_up_to_the_default_resolution(sod):
     res = np.array(sorted(l1))
     err = np.array([l1[r] for r in res])
     assert np.all(np.diff(err) < 0)
-    # measured 0.02327 and 0.01336 at 25 and 50: each held 10% above
-    assert l1[25] <= 0.0256 and l1[50] <= 0.0147
+    # measured 0.02369 and 0.01420 at 25 and 50: each held 10% above
+    assert l1[25] <= 0.0261 and l1[50] <= 0.0156
     order = np.polyfit(np.log(1.0 / res), np.log(err), 1)[0]  # err ~ l0^order
-    assert order >= 0.80, order  # measured 0.88
+    assert order >= 0.75, order  # measured 0.84
 
 
 @pytest.mark.slow
 def test_sod_keeps_converging_above_the_default_resolution(sod):
-    """At 200 particles along the tube (about 25 s): L1(rho) 0.003797 against 0.006875 at 100
-    (order 0.86; 0.0022 at 400 in ``experiments/shock_tubes.json``), held 10% above; L1(u)
-    and L1(P) fall alike (0.02185 -> 0.01258, 0.00910 -> 0.00499), each by at least a
-    third; the gas stays on its lattice (largest transverse speed 4e-14 / 1.4e-11 of ``u*``,
-    held to 1e-9); the worst pressure within 3 spacings of the contact 14.5% / 14.3% off
-    ``p*``, held at 16%."""
+    """At 200 particles along the tube (about 25 s): L1(rho) 0.004049 against 0.007432 at 100
+    (order 0.88; 400 in ``experiments/shock_tubes.json``), held 10% above; L1(u) and L1(P)
+    fall alike (0.01873 -> 0.00969, 0.00843 -> 0.00452), each by at least a third; the gas
+    stays on its lattice (largest transverse speed 4e-14 / 6e-11 of ``u*``, held to 1e-9);
+    the worst pressure within 3 spacings of the contact 4.2% / 3.6% off ``p*`` (the aim: 5%),
+    held at 4.6% (10% above the larger)."""
     runs = {100: sod}
     sc = m.scenes.shock_tube(resolution=200)
     runs[200] = (sc, m.simulate(sc, 0.2))
@@ -99,20 +99,39 @@ def test_sod_keeps_converging_above_the_default_resolution(sod):
         out[n] = (err["l1_density"], err["l1_velocity"], err["l1_pressure"], vy)
         out[n] += (contact_pressure_error(st, scene),)
     print("Sod (L1 rho, u, P, transverse / u*, contact):", out)
-    assert out[200][0] <= 0.0042
-    for k in (0, 1, 2):  # measured ratios 0.55 / 0.58 / 0.55
+    assert out[200][0] <= 0.0045
+    for k in (0, 1, 2):  # measured ratios 0.54 / 0.52 / 0.54
         assert out[200][k] < (2 / 3) * out[100][k]
     assert out[100][3] <= 1e-9 and out[200][3] <= 1e-9
-    assert out[100][4] <= 0.16 and out[200][4] <= 0.16
+    assert out[100][4] <= 0.046 and out[200][4] <= 0.046
+
+
+def test_particle_shifting_cleans_sods_contact(sod):
+    """The default tube's contact against the same tube without particle shifting, at 100:
+    the worst pressure within 3 spacings of the contact 4.2% off ``p*`` against 14.5% (held at
+    4.6% and above 13%: the shift is what cleans it)."""
+    scene, result = sod
+    plain = m.scenes.shock_tube(shifting=False)
+    blips = [
+        contact_pressure_error(result.state, scene),
+        contact_pressure_error(m.simulate(plain, 0.2).state, plain),
+    ]
+    print(f"Sod's contact, with / without shifting: {blips[0]:.4f} / {blips[1]:.4f} of p*")
+    assert blips[0] <= 0.046 and blips[1] >= 0.13
 
 
 @pytest.mark.long
 def test_the_mps_scheme_is_one_option_away():
     """``shock_tube(**MPS_GAS)``: the MPS weight at 3.5 l0 from the sharp jump with Price's
-    conductivity and Morris & Monaghan's switch. Sod at 50: L1(rho) 0.0172 (held 10% above),
+    conductivity and Morris & Monaghan's switch, without particle shifting. Sod at 50: L1(rho) 0.0172 (held 10% above),
     its contact 80% off ``p*`` at 100 (``experiments/counted_density.json``)."""
     assert dict(m.scenes.MPS_GAS) == dict(
-        kernel="mps", smoothing=0.0, count_above=0.0, conductivity=True, switch="morris_monaghan"
+        kernel="mps",
+        smoothing=0.0,
+        count_above=0.0,
+        conductivity=True,
+        switch="morris_monaghan",
+        shifting=False,
     )
     sc = m.scenes.shock_tube(resolution=50, **m.scenes.MPS_GAS)
     assert sc.config.material == m.effects.IdealGas()
@@ -149,13 +168,13 @@ def test_the_start_blends_density_pressure_and_a_converging_velocity():
 # about 35 s: with ``pytest -m long``
 @pytest.mark.long
 def test_sod_contact_from_a_start_smoothed_over_two_spacings():
-    """Blended over two spacings, Sod's contact meets the 5% aim at the cost of a wider
-    contact. Measured at 100 / 200: L1(rho) 0.01023 / 0.00542, held 10% above; the worst
+    """Without particle shifting, a start blended over two spacings brings Sod's contact near
+    the 5% aim at the cost of a wider contact. Measured at 100 / 200: L1(rho) 0.01023 / 0.00542, held 10% above; the worst
     pressure within 3 spacings of the contact 5.3% / 4.9% of ``p*``, held 1.5x; the transverse
     speed at round-off."""
     out = {}
     for n in (100, 200):
-        sc = m.scenes.shock_tube(resolution=n, smoothing=2.0)
+        sc = m.scenes.shock_tube(resolution=n, smoothing=2.0, shifting=False)
         st = m.simulate(sc, 0.2).state
         fluid = np.asarray(st.kind) == m.FLUID
         out[n] = (
@@ -174,15 +193,15 @@ HARD = {
     # name: (closed domain: the energy change measured there, the side whose shock position is
     # checked); measured at 50 particles: Toro 3 and 4 put the shock 0.46 spacings behind the
     # exact position (0.45 at 100: a lag of half a spacing, not a growing error) and change
-    # the energy by 1.7e-4 / 6.7e-5, LeBlanc by 2.0e-5 (its light gas is heated ahead of the
+    # the energy by 1.65e-4 / 6.2e-5, LeBlanc by 1.6e-5 (its light gas is heated ahead of the
     # shock at this resolution, so its shock position is reported by
     # experiments/shock_tubes.py, not bounded); Einfeldt 123 and Toro 5 are open (their end
     # pistons do work)
-    "toro3_blast_left": (1.7e-4, "right_shock"),
-    "toro4_blast_right": (6.7e-5, "left_shock"),
+    "toro3_blast_left": (1.65e-4, "right_shock"),
+    "toro4_blast_right": (6.2e-5, "left_shock"),
     "einfeldt_123": (None, None),
     "toro5_shock_collision": (None, None),
-    "leblanc": (2.0e-5, None),
+    "leblanc": (1.6e-5, None),
 }
 
 

@@ -46,8 +46,10 @@ def test_params_are_those_of_the_scene_effects():
     any other name is a clear error that lists the valid ones."""
     gas = m.scenes.shock_tube(resolution=20)
     assert gas.params.names() == [
-        "av_alpha", "av_alpha_min", "av_beta", "av_decay", "gamma"
+        "av_alpha", "av_alpha_min", "av_beta", "av_decay", "gamma", "shift_coefficient"
     ]  # fmt: skip
+    plain = m.scenes.shock_tube(resolution=20, shifting=False)
+    assert "shift_coefficient" not in plain.params.names()
     with_conductivity = m.scenes.shock_tube(resolution=20, conductivity=True)
     assert "av_conductivity" in with_conductivity.params.names()
     dam = m.scenes.dam_break(resolution=8)

@@ -14,8 +14,9 @@ jax.config.update("jax_enable_x64", True)
 
 def _sod_from_alpha_min(switch, resolution=50):
     """Sod with every particle started at ``alpha_min`` (so that what ``alpha`` reaches is the
-    switch's own answer, not the decay of a high start)."""
-    sc = m.scenes.shock_tube(resolution=resolution)
+    switch's own answer, not the decay of a high start), without particle shifting (the
+    figures below are the switch's alone; tests/test_shifting.py differentiates the shift)."""
+    sc = m.scenes.shock_tube(resolution=resolution, shifting=False)
     effects = tuple(
         dataclasses.replace(e, switch=switch) if isinstance(e, m.effects.ArtificialViscosity) else e
         for e in sc.config.effects

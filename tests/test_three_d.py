@@ -164,10 +164,10 @@ def test_3d_sod_in_a_duct():
     e = shock_tube_errors(r.state, scene)
     fluid = np.asarray(r.state.kind) == m.FLUID
     across = np.abs(np.asarray(r.state.velocity)[fluid, 1:]).max()
-    # measured: L1(rho) 0.0272 (2,880 particles; at 50 and 100 in experiments/three_d.json);
+    # measured: L1(rho) 0.0275 (2,880 particles; at 50 and 100 in experiments/three_d.json);
     # held to 1.5x. The duct's lattice is symmetric across, so the transverse speed stays at
     # round-off (4e-15)
-    assert e["l1_density"] < 0.041
+    assert e["l1_density"] < 0.0413
     assert across < 1e-10
 
 

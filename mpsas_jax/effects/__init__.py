@@ -17,7 +17,11 @@ Hooks (``ctx`` is the per-step :class:`mpsas_jax.step.Context`):
   source measures against, ``(N,)``.
 * ``after_correction(ctx, u)``: velocity fix after the projection (collisions, pair
   damping), ``(N, d)``.
+* ``displacement(ctx)``: a shift of the particles that their velocity does not carry
+  (particle shifting), ``(N, d)``, added to ``x^n + dt u^{n+1}``.
 * ``update_state(ctx, new)``: advance fields the effect owns (the switch's ``alpha``).
+* ``validate(config)``: refuse a configuration the effect cannot work in (called by
+  ``Config``).
 * ``max_dt(config, state, params)``: a step bound the effect needs (explicit diffusion).
 
 Materials (exactly one per scene) also give the density, the MPS-AS pressure variable
@@ -39,6 +43,7 @@ from .heat import ArtificialConductivity as ArtificialConductivity
 from .heat import HeatConduction as HeatConduction
 from .materials import IdealGas as IdealGas
 from .materials import Liquid as Liquid
+from .shifting import ParticleShifting as ParticleShifting
 from .surface import ExtrapolatedSurface as ExtrapolatedSurface
 from .switches import CullenDehnen as CullenDehnen
 from .switches import MorrisMonaghan as MorrisMonaghan
@@ -59,6 +64,7 @@ __all__ = [
     "Walls",
     "Collisions",
     "PairDamping",
+    "ParticleShifting",
     "MorrisMonaghan",
     "CullenDehnen",
     "available_effects",
@@ -83,5 +89,6 @@ def available_effects() -> dict:
             Walls,
             Collisions,
             PairDamping,
+            ParticleShifting,
         )
     }

@@ -76,9 +76,20 @@ class Effect:
     def after_correction(self, ctx, u):
         return u
 
+    def displacement(self, ctx):
+        """A displacement ``(N, d)`` of the particles over this step that their velocity does
+        not carry (particle shifting; None: none). The step adds it to
+        ``x^n + dt u^{n+1}``; the particles keep their mass, velocity, density and energy."""
+        return None
+
     def update_state(self, ctx, new):
         """Advance state fields the effect owns (e.g. the switch's ``alpha``)."""
         return new
+
+    def validate(self, config):
+        """Raise ``ValueError`` if the effect cannot work with ``config`` (its material, its
+        dimension); called when the :class:`~mpsas_jax.config.Config` is built."""
+        return None
 
     def max_dt(self, config, state, params):
         """An upper bound on the step this effect needs (None: no limit)."""

@@ -33,7 +33,14 @@ GAS_SWITCHES = types.MappingProxyType(
 #: Monaghan's switch (Sod's L1(rho) 0.0112 / 0.0102 / 0.0083 at 100 / 200 / 400, against the
 #: default's 0.0069 / 0.0038 / 0.0022)
 MPS_GAS = types.MappingProxyType(
-    dict(kernel="mps", smoothing=0.0, count_above=0.0, conductivity=True, switch="morris_monaghan")
+    dict(
+        kernel="mps",
+        smoothing=0.0,
+        count_above=0.0,
+        conductivity=True,
+        switch="morris_monaghan",
+        shifting=False,
+    )
 )
 
 
@@ -71,6 +78,7 @@ def shock_tube(
     count_above: float | None = None,
     conductivity: bool = False,
     switch: str = "cullen_dehnen",
+    shifting: bool = True,
 ) -> Scene:
     """A Riemann problem as a 2D particle strip or a 3D duct (defaults: Sod 1978).
 
@@ -84,11 +92,10 @@ def shock_tube(
     problem until a wave reaches an end).
 
     The default scheme is the Wendland weight at 3.0 l0, a start smoothed over one spacing, the
-    density counted through shocks of pressure ratio above 20, Cullen & Dehnen's switch and no
-    artificial conductivity:
-    Sod's L1(rho) is 0.0069 / 0.0038 / 0.0022 at 100 / 200 / 400 particles along the tube, and
-    every shock tube of ``data/riemann_problems.csv`` converges (``docs/validation.md``). The
-    MPS scheme is ``shock_tube(**MPS_GAS)``.
+    density counted through shocks of pressure ratio above 20, Cullen & Dehnen's switch,
+    particle shifting and no artificial conductivity; every shock tube of
+    ``data/riemann_problems.csv`` converges (``docs/validation.md``). The MPS scheme is
+    ``shock_tube(**MPS_GAS)``.
 
     Args:
       left, right: ``(rho, u, p)`` either side of the diaphragm.
@@ -107,9 +114,7 @@ def shock_tube(
       smoothing: width ``s`` of the initial jump in spacings ``dx`` (default 1; 0: sharp).
         With ``s > 0`` each particle takes ``q_L + (q_R - q_L)(1 + tanh((x - x0)/(s dx)))/2``
         of ``rho`` and ``P``, and of ``u`` where the jump converges (``u_L > u_R``); a
-        diverging velocity jump (two rarefactions, continuous for ``t > 0``) stays sharp. A
-        contact keeps the error its particles get next to a sharp jump (Puri & Ramachandran
-        2014): for Sod 58-61% of ``p*`` sharp, 14% at ``s = 1``, 5% at ``s = 2``.
+        diverging velocity jump (two rarefactions, continuous for ``t > 0``) stays sharp.
       dim: 2 (default) or 3: a square duct periodic across ``y`` and ``z`` on the face-centred
         cubic lattice, its nearest neighbours about ``dx`` apart: ``round(sqrt(2) resolution)``
         planes ``h`` along the tube, ``rows`` planes across each way (even), ``l0 = 2^(1/3) h``
@@ -119,14 +124,13 @@ def shock_tube(
         equation (:meth:`~mpsas_jax.effects.IdealGas.counted_density`; 0: never). Default:
         20 with the Wendland weight, whose blast waves' errors then fall with resolution
         (``counted_density.json``), and 0 with the MPS weight, which it hurts.
-      conductivity: add Price's ``ArtificialConductivity`` (default False). It hardly
-        changes Sod's contact and costs the blast waves most of the count's gain, so the
-        default scheme leaves it out (``docs/limitations.md``).
+      conductivity: add Price's ``ArtificialConductivity`` (default False; it costs the
+        blast waves most of the count's gain, ``docs/limitations.md``).
       switch: the artificial viscosity's switch (:data:`GAS_SWITCHES`): ``"cullen_dehnen"``
-        (default; :class:`~mpsas_jax.effects.CullenDehnen`) or ``"morris_monaghan"``. With
-        the Wendland weight Cullen & Dehnen's switch damps the velocity's ringing behind
-        Sod's shock (3.6% above ``u*`` at 100 against 5.7%) and Sod's L1(rho) falls at
-        order 0.84 over 100-400 (0.70 with Morris & Monaghan's).
+        (default; :class:`~mpsas_jax.effects.CullenDehnen`) or ``"morris_monaghan"``.
+      shifting: add :class:`~mpsas_jax.effects.ParticleShifting` (default True), so that a
+        contact rests at uniform pressure (Sod's contact 4.2% off ``p*`` at 100 particles,
+        14.5% without).
     """
     prob = RiemannProblem(
         left=tuple(left), right=tuple(right), gamma=float(gamma), x0=float(x0),
@@ -134,7 +138,7 @@ def shock_tube(
     )  # fmt: skip
     hexagonal = _check_tube(prob, resolution, rows, hexagonal, smoothing, dim)
     geo = _TubeGeometry.of(prob, resolution, rows, hexagonal, wall_layers, dim)
-    effects = _tube_effects(kernel, count_above, conductivity, heat_conduction, switch)
+    effects = _tube_effects(kernel, count_above, conductivity, heat_conduction, switch, shifting)
     config = Config(dim=dim, l0=geo.l0, effects=effects, cfl=0.25, dt_max=1.0)
     check_memory(geo.count, config, what=f"shock_tube(resolution={resolution}, dim={dim})")
     # the lattice only after the memory check: a too-fine request must fail before allocating
@@ -149,14 +153,15 @@ def shock_tube(
         t_end=prob.t_end,
         reference=prob,
         options=_tube_options(prob, resolution, rows, hexagonal, kernel, smoothing, dim)
-        | dict(count_above=effects[0].count_above, conductivity=bool(conductivity), switch=switch),
+        | dict(count_above=effects[0].count_above, conductivity=bool(conductivity))
+        | dict(switch=switch, shifting=bool(shifting)),
     )
 
 
-def _tube_effects(kernel, count_above, conductivity, heat_conduction, switch) -> tuple:
+def _tube_effects(kernel, count_above, conductivity, heat_conduction, switch, shifting) -> tuple:
     """The tube's terms: the gas, artificial viscosity with the named switch, the conductivity
-    if asked, the end walls and Fourier conduction if asked. ``count_above=None``: 20 with
-    the Wendland weight, 0 with the MPS weight."""
+    if asked, the end walls, Fourier conduction and particle shifting if asked.
+    ``count_above=None``: 20 with the Wendland weight, 0 with the MPS weight."""
     if count_above is None:
         count_above = 20.0 if kernel == "wendland" else 0.0
     if not (isinstance(switch, str) and switch in GAS_SWITCHES):
@@ -171,6 +176,8 @@ def _tube_effects(kernel, count_above, conductivity, heat_conduction, switch) ->
     effects.append(fx.Walls())
     if check_flag("heat_conduction", heat_conduction):
         effects.append(fx.HeatConduction())
+    if check_flag("shifting", shifting):
+        effects.append(fx.ParticleShifting())
     return tuple(effects)
 
 
