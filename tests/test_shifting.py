@@ -140,6 +140,7 @@ def test_the_shift_fades_with_the_pressure_span_within_the_kernel():
         p = np.where(column % 2, high, 1.0)
         ctx, _ = _context(sc, _at_rest(sc, 1.0, p))
         f = np.asarray(shifting.smooth_pressure(ctx))[np.asarray(ctx.moving)]
+        # the clip's value from P_max/P_min in float64: exact up to a few ulps of the ratio
         np.testing.assert_allclose(f, expected, atol=1e-14)
 
 
@@ -161,6 +162,7 @@ def test_the_shift_moves_positions_only():
     gap = np.asarray(with_shift.position - without.position)
     assert np.abs(gap).max() > 0
     d = np.asarray(_shifting(sc).displacement(ctx.replace(dt=float(with_shift.time - st.time))))
+    # (x + dt u + d) - (x + dt u) is d up to the ulp of the positions (|x| <= 1.1: 2.2e-16)
     np.testing.assert_allclose(gap, d, rtol=0, atol=1e-15)
 
 
