@@ -88,7 +88,8 @@ def run(name, n, shifting=True, coefficient=None, span=None, keep=False):
         row["pressure_span"] = span
     err = shock_tube_errors(st, scene)
     row.update({k: err[k] for k in ("l1_density", "l1_velocity", "l1_pressure")})
-    row["contact"] = contact_pressure_error(st, scene)
+    contact = contact_pressure_error(st, scene)  # NaN where no gas is near the contact
+    row["contact"] = contact if np.isfinite(contact) else None
     if name == "sod":
         row["velocity_max"], row["velocity_std"] = plateau_velocity(st, scene)
     if name == "leblanc":

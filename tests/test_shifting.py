@@ -63,6 +63,7 @@ def test_a_lattice_whose_volumes_match_is_not_shifted():
     st = _at_rest(sc, sc.state.density)  # the sharp start's density is its mass over the cell
     ctx, _ = _context(sc, st)
     d = np.abs(np.asarray(_shifting(sc).displacement(ctx))) / sc.config.l0
+    assert np.all(d[~np.asarray(ctx.moving)] == 0)  # the end blocks never move
     inside = _interior(sc, st)
     print(f"largest shift: {d[inside].max():.1e} l0 inside, {d.max():.1e} l0 at the ends")
     assert d[inside].max() < 1e-15
@@ -81,7 +82,7 @@ def test_a_volume_jump_at_uniform_pressure_is_shifted_along_the_push():
     d = np.asarray(_shifting(sc).displacement(ctx))
     moved = (np.linalg.norm(d, axis=1) > 1e-12 * sc.config.l0) & _interior(sc, st)
     x = np.asarray(st.position)[:, 0]
-    assert moved.sum() >= 4 * 12  # measured: every particle of 10 columns
+    assert moved.sum() >= 10 * 12  # measured: every particle of 10 columns
     assert np.all(np.sum(d[moved] * push[moved], axis=1) > 0)
     reach = np.abs(x[moved] - sc.reference.x0).max() / sc.config.l0
     print(f"shifted {moved.sum()} particles, up to {reach:.2f} l0 from the jump")
@@ -92,7 +93,8 @@ def test_a_volume_jump_at_uniform_pressure_is_shifted_along_the_push():
 def test_a_jittered_lattice_relaxes_under_the_shift():
     """The tube's lattice with every gas position jittered by up to 0.1 spacings (uniform,
     seed 0), every volume the lattice cell, a uniform pressure: 400 shifts alone (positions
-    only, ``C c dt = 0.05 l0`` each) bring the largest push of the uniform pressure in the
+    only, ``C c dt = 0.05 l0`` each in the left gas, 0.14 l0 in the right, eight times
+    lighter) bring the largest push of the uniform pressure in the
     interior from 1.44 to 0.0152 P/(rho l0) (measured; held to 0.023, 1.5x). The particles
     move up to 0.18 l0 on the way."""
     sc = _tube()
@@ -106,7 +108,7 @@ def test_a_jittered_lattice_relaxes_under_the_shift():
     # a list with a skin of one l0 holds every pair while no particle moves half of it
     wide = sc.config.replace(skin=1.0)
     idx = neighbor_search(wide, sc.domain).allocate(st.position).idx
-    c = float(np.sqrt(sc.params.gamma))  # P = rho = 1
+    c = float(np.sqrt(sc.params.gamma))  # the left gas's sound speed (P = rho = 1)
     dt = 0.05 * l0 / (float(sc.params.shift_coefficient) * c)
 
     def context(position):
@@ -125,6 +127,7 @@ def test_a_jittered_lattice_relaxes_under_the_shift():
     moved = np.abs(np.asarray(sc.domain.displacement(position, st.position))).max() / l0
     first, last = largest_push(st.position), largest_push(position)
     print(f"largest push: {first:.3f} -> {last:.4f} P/(rho l0); moved up to {moved:.2f} l0")
+    assert first > 1.0  # the jitter did push (measured 1.44)
     assert moved < 0.5
     assert last < 0.023
 

@@ -201,7 +201,8 @@ class IdealGas(Material):
 
         ``N_i = 1 + sum_j W(r_ij / (radius l0))`` with Wendland's C2 kernel
         ``W = (1 - q)^4 (1 + 4q)``, at the positions before and after the step
-        (``x^{n+1} = x^n + dt u^{n+1}``). A particle counted through a whole shock gains the
+        (``x^{n+1} = x^n + dt u^{n+1}``, without an effect's ``displacement``: the shift acts
+        where the pressure is smooth, the count where it spans a factor ``count_above``). A particle counted through a whole shock gains the
         ratio of the counts on either side, which is the compression when the kernel holds
         the same lattice at both ends: the density then follows the particle spacing. The
         continuity equation integrates the kernel-smoothed divergence along the path instead,

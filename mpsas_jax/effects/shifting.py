@@ -30,9 +30,9 @@ class ParticleShifting(Effect):
 
     Why: a uniform pressure ``P`` pushes particle ``i`` with ``-(P/rho_i) <grad 1>^s_i``, which
     vanishes only where the particles sit as their carried volumes say (on a lattice, not across
-    a volume jump). At a contact, where the volume jumps five-fold in Sod's problem, the gas
-    then rests in a balance with a pressure jump: a blip of 14% of ``p*`` that no later step
-    removes. The shift moves the particles until ``<grad 1>^s`` vanishes, and the pressure force
+    a volume jump). Without the shift, at a contact, where the volume jumps five-fold in Sod's
+    problem, the gas rests in a balance with a pressure jump: a blip of 14% of ``p*`` that no
+    later step removes. The shift moves the particles until ``<grad 1>^s`` vanishes, and the pressure force
     then evens the pressure out.
 
     The particles keep their mass, velocity, density and energy, so mass, momentum and energy
@@ -75,8 +75,7 @@ class ParticleShifting(Effect):
         grad_one = ctx.geometry.symmetric_gradient(ones)
         factor = self.smooth_pressure(ctx)
         rate = ctx.params.shift_coefficient * ctx.sound_speed * ctx.config.l0 * ctx.dt
-        rate = jnp.where(ctx.moving, rate * factor, 0.0)
-        return -rate[:, None] * grad_one
+        return jnp.where(ctx.moving[:, None], -(rate * factor)[:, None] * grad_one, 0.0)
 
     def smooth_pressure(self, ctx):
         """``f_i = clip(1 - (P_max/P_min - 1)/pressure_span, 0, 1)`` ``(N,)`` over ``i`` and

@@ -29,9 +29,9 @@ GAS_SWITCHES = types.MappingProxyType(
 
 
 #: the MPS scheme of the tube's gas, ``shock_tube(**MPS_GAS)``: the MPS weight at 3.5 l0 from a
-#: sharp start with Price's conductivity, the continuity density everywhere and Morris &
-#: Monaghan's switch (Sod's L1(rho) 0.0112 / 0.0102 / 0.0083 at 100 / 200 / 400, against the
-#: default's 0.0069 / 0.0038 / 0.0022)
+#: sharp start with Price's conductivity, the continuity density everywhere, Morris &
+#: Monaghan's switch and no particle shift (Sod's L1(rho) 0.0112 / 0.0102 / 0.0083 at 100 /
+#: 200 / 400, against the default's 0.0074 / 0.0040 / 0.0024)
 MPS_GAS = types.MappingProxyType(
     dict(
         kernel="mps",
