@@ -46,6 +46,7 @@ __all__ = [
     "corrected_gradient",
     "central_scales",
     "number_density",
+    "neighbourhood_range",
     "gradient",
     "symmetric_gradient",
     "divergence",
@@ -94,6 +95,15 @@ def unit(v):
 def number_density(w):
     """``n_i = sum_j w_ij``."""
     return jnp.sum(w, axis=1)
+
+
+def neighbourhood_range(pairs: Pairs, near, phi):
+    """``(max, min)`` ``(N,)`` of ``phi`` over each particle and its neighbours where ``near``
+    ``(N, K)`` is true (the particle's own value where it has none)."""
+    phi_j = pairs.gather(phi)
+    high = jnp.maximum(phi, jnp.max(jnp.where(near, phi_j, -jnp.inf), axis=1))
+    low = jnp.minimum(phi, jnp.min(jnp.where(near, phi_j, jnp.inf), axis=1))
+    return high, low
 
 
 def correction_matrix(pairs: Pairs, w, n0):

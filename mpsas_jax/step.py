@@ -339,12 +339,14 @@ def _advance(ctx, domain, p_new):
             heat.append(e.heating(ctx))
     with jax.named_scope(type(material).__name__):
         rho_new, pressure, energy = material.finish(ctx, p_new, _sum(heat, ctx.p))
-    shifts = []
+    position = state.position + dt * u_new
     for e in config.effects:
         with jax.named_scope(type(e).__name__):
-            shifts.append(e.displacement(ctx))
+            shift = e.displacement(ctx)
+        if shift is not None:
+            position = position + shift
     new = state.replace(
-        position=domain.wrap(state.position + dt * u_new + _sum(shifts, u_new)),
+        position=domain.wrap(position),
         velocity=u_new,
         density=rho_new,
         pressure=pressure,

@@ -226,9 +226,7 @@ class IdealGas(Material):
         after = count(pairs.advanced(ctx.u_new, ctx.dt)[1])
         near = pairs.valid & (pairs.r2 < h * h)
         big_p = ctx.state.pressure
-        p_j = pairs.gather(big_p)
-        high = jnp.maximum(big_p, jnp.max(jnp.where(near, p_j, -jnp.inf), axis=1))
-        low = jnp.minimum(big_p, jnp.min(jnp.where(near, p_j, jnp.inf), axis=1))
+        high, low = ops.neighbourhood_range(pairs, near, big_p)
         strong = high > self.count_above * jnp.maximum(low, jnp.finfo(big_p.dtype).tiny)
         counted = ctx.moving & strong & (after > before)
         return jnp.where(counted, ctx.rho * after / before, rho)

@@ -10,6 +10,7 @@ from typing import Any, ClassVar
 
 import jax.numpy as jnp
 
+from .. import operators as ops
 from .base import Effect
 
 __all__ = ["ParticleShifting"]
@@ -80,12 +81,7 @@ class ParticleShifting(Effect):
     def smooth_pressure(self, ctx):
         """``f_i = clip(1 - (P_max/P_min - 1)/pressure_span, 0, 1)`` ``(N,)`` over ``i`` and
         the neighbours within its gas kernel (1 where the pressure is uniform)."""
-        pairs = ctx.pairs
-        big_p = ctx.rho * ctx.p
-        near = ctx.w_v > 0
-        p_j = pairs.gather(big_p)
-        high = jnp.maximum(big_p, jnp.max(jnp.where(near, p_j, -jnp.inf), axis=1))
-        low = jnp.minimum(big_p, jnp.min(jnp.where(near, p_j, jnp.inf), axis=1))
+        high, low = ops.neighbourhood_range(ctx.pairs, ctx.w_v > 0, ctx.rho * ctx.p)
         pos = low > 0  # no pressure within the kernel: no shift (a double where, for AD)
         span = jnp.where(pos, high / jnp.where(pos, low, 1.0) - 1.0, jnp.inf)
         return jnp.clip(1.0 - span / self.pressure_span, 0.0, 1.0)
