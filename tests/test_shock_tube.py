@@ -239,6 +239,23 @@ def test_hard_case_stays_stable(name):
         assert abs(err[f"{side}_error"]) <= 0.7 * spacing
 
 
+@pytest.mark.long
+def test_leblanc_preheating_falls_with_resolution():
+    """LeBlanc at 200 particles along the tube (about 75 s): the gas with ``e > 1.01 e_R``
+    reaches 9.5% of the shock's travel beyond the exact shock (bound 0.14, 1.5x; at 50 and
+    100, and with the MPS scheme at 200, the disturbed gas reaches the closed end: 20% / 20% /
+    19%, ``experiments/leblanc.json``)."""
+    from mpsas_jax.validation import preheating_extent
+
+    prob = riemann.standard_problems()["leblanc"][0]
+    scene = m.scenes.shock_tube_for(prob, 200)
+    st = m.simulate(scene, prob.t_end, progress=False).state
+    travel = riemann.wave_positions(prob, prob.t_end)["right_shock"] - prob.x0
+    extent = preheating_extent(st, scene) / travel
+    print(f"LeBlanc at 200: pre-heating over the shock's travel {extent:.4f}")
+    assert extent < 0.14
+
+
 def test_contact_and_preheating_measures_find_what_was_put_there():
     """``contact_pressure_error``, ``preheating_extent`` and ``plateau_velocity`` on Sod's
     exact solution sampled at the lattice (0, 0 and ``(1, 0)``), then with one particle's
