@@ -2,7 +2,7 @@
 
 LeBlanc's problem (density ratio 10^3, pressure ratio 10^9, gamma = 5/3, the tube [0, 9] to
 t = 6) with the default tube and with the MPS scheme (``shock_tube(**MPS_GAS)``) at 50, 100
-and 200 particles along the tube (``--with-400`` adds both at 400, about 12 minutes more;
+and 200 particles along the tube (``--with-400`` adds both at 400, about 11 minutes more;
 ``--add MPS:400`` runs one case and merges it into the JSON). Each run records:
 
 * the pre-heating: how far beyond the exact shock the gas has ``e > 1.01 e_R``
@@ -13,13 +13,13 @@ and 200 particles along the tube (``--with-400`` adds both at 400, about 12 minu
   ``u*/2``): its median velocity and pressure at each of those times, against ``u*`` and ``p*``;
 * the heavy gas (the gas that started left of the diaphragm): its largest entropy
   ``P/rho^gamma`` over its initial value, its smallest density (the exact star state's is
-  0.0545) and its largest velocity over ``u*``, at each of those times;
+  0.0541) and its largest velocity over ``u*``, at each of those times;
 * L1 errors of rho, u and P at t = 6, steps and wall time (compile included).
 
 It also records how much heavy gas the exact solution puts between the rarefaction's tail
 and the contact, in initial spacings of the heavy gas: that gas alone pushes the light gas,
-and at these resolutions it is a fraction of one particle per row. Writes
-``experiments/leblanc.json`` and ``leblanc.png`` (about 9 minutes on a 2-core CPU, float64)::
+and up to 200 particles it is at most about one particle per row. Writes
+``experiments/leblanc.json`` and ``leblanc.png`` (about 6 minutes on a 2-core CPU, float64)::
 
     python experiments/leblanc.py [--plot-only] [--with-400] [--add SCHEME:N]
 """
@@ -67,7 +67,8 @@ def star_gas_in_spacings(n: int) -> float:
 
 
 def _frame_row(frame, light, heavy):
-    """The numerical shock's lead and the shocked light gas's state in one frame."""
+    """The numerical shock's lead, the shocked light gas's state and the heavy gas's extremes
+    in one frame."""
     p_star, u_star = PROBLEM.star()
     w = riemann.wave_positions(PROBLEM, frame.time)
     x, u = frame.position[:, 0], frame.velocity[:, 0]

@@ -240,11 +240,11 @@ def test_hard_case_stays_stable(name):
 
 
 @pytest.mark.long
-def test_leblanc_preheating_falls_with_resolution():
+def test_leblanc_preheating_at_200_particles():
     """LeBlanc at 200 particles along the tube (about 75 s): the gas with ``e > 1.01 e_R``
     reaches 9.5% of the shock's travel beyond the exact shock (bound 0.14, 1.5x; at 50 and
-    100, and with the MPS scheme at 200, the disturbed gas reaches the closed end: 20% / 20% /
-    19%, ``experiments/leblanc.json``)."""
+    100 the disturbed gas reaches the closed end, 20%, and the MPS scheme's reaches 18.6% at
+    200, ``experiments/leblanc.json``)."""
     from mpsas_jax.validation import preheating_extent
 
     prob = riemann.standard_problems()["leblanc"][0]
