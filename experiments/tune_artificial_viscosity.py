@@ -14,7 +14,10 @@ uses (Cullen & Dehnen 2010, the shock tube's default, or Morris & Monaghan 1997)
 gas's weight (``mps``: the MPS scheme, from a sharp start and without the count) and
 ``--conductivity`` adds Price's conductivity (the default tube has none, so its study tunes
 the four viscosity constants and the shift's coefficient); ``--no-shifting`` takes the shift out
-(``_noshift.json`` is that study, with ``--tag noshift``).
+(``_noshift.json`` is that study, with ``--tag noshift``). ``--loss all`` tunes on the sum of the
+relative L1 errors of rho, u and P instead (each over the exact solution's mean ``|q|``;
+``_all_fields.json``, with ``--tag all_fields``); the checks then also record Sod's contact
+(``validation.contact_pressure_error``), which L1(rho) barely sees.
 
 Tuning runs at ``--tune-resolution`` particles along the tube with adaptive steps, whose
 gradient is the derivative of the run (the step size is differentiated too); ``--fixed-steps``
@@ -27,7 +30,8 @@ Writes ``experiments/tune_artificial_viscosity[_TAG].json`` and ``.png`` (loss c
 paths, the held-out blast's profile). About 15 minutes on a 2-core CPU (float64)::
 
     python experiments/tune_artificial_viscosity.py [--iterations 15] [--tune-resolution 100]
-        [--switch morris-monaghan] [--kernel mps] [--conductivity] [--no-shifting] [--tag mm]
+        [--switch morris-monaghan] [--kernel mps] [--conductivity] [--no-shifting]
+        [--loss all] [--tag mm]
 """
 
 from __future__ import annotations
@@ -53,7 +57,7 @@ import optax  # noqa: E402
 import mpsas_jax as m  # noqa: E402
 from mpsas_jax.riemann import sample, standard_problems  # noqa: E402
 from mpsas_jax.scenes.gas import GAS_KERNELS  # noqa: E402
-from mpsas_jax.validation import shock_tube_errors  # noqa: E402
+from mpsas_jax.validation import contact_pressure_error, shock_tube_errors  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
@@ -93,19 +97,29 @@ def scene_for(name, resolution, switch, kernel, conductivity=False, shifting=Tru
     return m.scenes.shock_tube_for(name, resolution, **options)
 
 
-def l1_loss(scene):
-    """``mean |rho - rho_exact(x)|`` over the tube's fluid particles (differentiable)."""
+def l1_loss(scene, fields=("density",)):
+    """``mean |rho - rho_exact(x)|`` over the tube's fluid particles (differentiable); with
+    several ``fields`` (of density, velocity, pressure) the sum of their L1 errors, each over
+    the exact solution's mean ``|q|`` (relative L1 errors, so that no field dominates)."""
     t_end = scene.t_end
     lo, hi = scene.reference.x_range
     x_ref = np.linspace(lo, hi, 4001)
-    rho_ref = jnp.asarray(sample(scene.reference, x_ref, t_end)[0])
+    exact = dict(zip(("density", "velocity", "pressure"), sample(scene.reference, x_ref, t_end)))
+    if len(fields) == 1:
+        scale = {fields[0]: 1.0}
+    else:
+        scale = {f: float(np.mean(np.abs(exact[f]))) for f in fields}
 
     def loss(params):
         st = m.simulate(scene, t_end, params=params).state
         x = st.position[:, 0]
         inside = (st.kind == m.FLUID) & (x >= lo) & (x <= hi)
-        err = jnp.abs(st.density - jnp.interp(x, jnp.asarray(x_ref), rho_ref))
-        return jnp.sum(jnp.where(inside, err, 0.0)) / jnp.sum(inside)
+        got = dict(density=st.density, velocity=st.velocity[:, 0], pressure=st.pressure)
+        total = 0.0
+        for f in fields:
+            err = jnp.abs(got[f] - jnp.interp(x, jnp.asarray(x_ref), jnp.asarray(exact[f])))
+            total = total + jnp.sum(jnp.where(inside, err, 0.0)) / jnp.sum(inside) / scale[f]
+        return total
 
     return loss
 
@@ -114,9 +128,9 @@ def with_theta(params, theta):
     return params.replace(**{k: jnp.exp(v) for k, v in theta.items()})
 
 
-def tune(scene, p0, iterations, learning_rate):
+def tune(scene, p0, iterations, learning_rate, fields=("density",)):
     """Adam on the log-parameters; returns ``(best loss, best params, history)``."""
-    value_and_grad = jax.value_and_grad(lambda th: l1_loss(scene)(with_theta(p0, th)))
+    value_and_grad = jax.value_and_grad(lambda th: l1_loss(scene, fields)(with_theta(p0, th)))
     theta = {k: jnp.log(jnp.asarray(getattr(p0, k))) for k in tuned_names(p0)}
     opt = optax.adam(learning_rate)
     state = opt.init(theta)
@@ -153,8 +167,11 @@ def check(switch, kernel, conductivity, p0, tuned, shifting=True):
                 r = m.simulate(sc, sc.t_end, params=params, progress=False)
                 e = shock_tube_errors(r.state, sc)
                 row[label] = {k: e[k] for k in ("l1_density", "l1_velocity", "l1_pressure")}
+                if name == "sod":  # the contact's blip, which L1(rho) barely sees
+                    row[label]["contact"] = contact_pressure_error(r.state, sc)
                 runs[(name, n, label)] = r
-            row["gain_l1_density"] = 1.0 - row["after"]["l1_density"] / row["before"]["l1_density"]
+            for k in ("l1_density", "l1_velocity", "l1_pressure"):
+                row[f"gain_{k}"] = 1.0 - row["after"][k] / row["before"][k]
             checks[f"{name}, {n}"] = row
             print(name, n, row, flush=True)
     return checks, runs
@@ -165,7 +182,7 @@ def plot(out, runs, stem):
     fig, ax = plt.subplots(1, 3, figsize=(15, 4))
     ax[0].plot([h["loss"] for h in history], "o-")
     ax[0].set_xlabel("Adam iteration")
-    ax[0].set_ylabel(f"L1(rho), Sod, {out['tune_resolution']} particles")
+    ax[0].set_ylabel(f"{out.get('tune_loss', 'L1(rho)')}, Sod, {out['tune_resolution']} particles")
     ax[0].set_title(f"tuning loss ({out['switch']}, {out['kernel']} weight)")
     for k in history[0]["params"]:
         ax[1].plot([h["params"][k] for h in history], "o-", label=k)
@@ -208,6 +225,12 @@ def main():
     ap.add_argument("--no-shifting", action="store_true", help="the tube without particle shifting")
     ap.add_argument("--tag", default="", help="suffix of the output file names")
     ap.add_argument(
+        "--loss",
+        choices=("density", "all"),
+        default="density",
+        help="tune on L1(rho) (default) or on the sum of the relative L1 errors of rho, u and P",
+    )
+    ap.add_argument(
         "--fixed-steps",
         action="store_true",
         help="tune on fixed steps (as many as the adaptive run takes); by default the runs "
@@ -224,7 +247,8 @@ def main():
         dt = sc.t_end / adaptive_steps
         sc = sc.replace(config=sc.config.replace(fixed_dt=True, dt_max=dt, force_cfl=0.0))
     p0 = sc.params.replace(**{k: START[k] for k in tuned_names(sc.params)}).astype(np.float64)
-    best_loss, tuned, history = tune(sc, p0, args.iterations, args.learning_rate)
+    fields = ("density",) if args.loss == "density" else ("density", "velocity", "pressure")
+    best_loss, tuned, history = tune(sc, p0, args.iterations, args.learning_rate, fields)
     checks, runs = check(args.switch, args.kernel, args.conductivity, p0, tuned, shifting)
     out = dict(
         machine=machine(),
@@ -233,6 +257,7 @@ def main():
         conductivity=args.conductivity,
         shifting=bool(sc.options.get("shifting", False)),
         tune_problem="sod",
+        tune_loss="L1(rho)" if args.loss == "density" else "relative L1 of rho + u + P",
         tune_resolution=args.tune_resolution,
         tune_steps=f"fixed, {adaptive_steps} steps" if args.fixed_steps else "adaptive",
         held_out=list(HELD_OUT),
